@@ -1,0 +1,915 @@
+"""Incremental Gaussian Mixture Network (IGMN), fast precision-matrix variant.
+
+A pure-numpy implementation of section 3 of Pinto, "Fast Reinforcement
+Learning with Incremental Gaussian Mixture Models" (``shared/paper``), i.e. the
+FIGMN of Pinto & Engel (2015): an online Gaussian mixture that learns from a
+single pass over a stream, creating components when a point is novel and
+otherwise updating every component by its posterior.  Each component keeps its
+*precision* matrix and log-determinant and updates both by exact rank-one
+(Sherman-Morrison / matrix-determinant-lemma) steps, so ``learn`` never
+inverts a ``dim x dim`` matrix and costs O(K dim^2).
+
+This module must stay free of torch, gymnasium and stable-baselines3 imports:
+it is a regression / density-estimation library of its own.
+
+Equation numbers in comments refer to the paper's ``equation`` environments in
+order of appearance: (1) Mahalanobis distance, (2) likelihood, (3) posterior,
+(4) age, (5) sp, (6) error, (7) learning rate, (8) delta mu, (9) mean update,
+(10) e*, (11) precision update (printed form, inexact, NOT used here),
+(12) determinant update, (13) prior.
+
+Covariance recursion
+--------------------
+For one data point with posterior ``p`` and per-dimension rates ``w_i``
+(``w_i = p / sp`` by eq. (7); ``w_i = p * alpha`` for the ``alpha_dims`` as in
+the paper's mountain-car variant; ``w_i = 0`` for a missing entry), with
+``e = x - mu`` (eq. 6), ``dmu = w * e`` (eq. 8) and ``e* = (1 - w) * e``
+(eq. 10), the covariance moves to::
+
+    C_new = S C S + a a^T - b b^T,     S = diag(sqrt(1 - w))
+
+``covariance_update="igmn"``: ``a = sqrt(w) * e*`` and ``b = dmu``.  With a
+common rate ``w`` this is the IGMN recursion
+``(1 - w) C + w e* e*^T - dmu dmu^T``; with per-dimension rates the cross terms
+decay by ``sqrt((1 - w_i)(1 - w_j))``, which keeps ``S C S`` positive definite.
+``covariance_update="exact"``: ``a = sqrt(w (1 - w)) * e`` and ``b = 0``: the
+exact exponentially weighted covariance, always positive definite.
+
+The precision follows by one Sherman-Morrison update (``a``) and one
+downdate (``b``), the log-determinant by the matrix-determinant lemma.
+
+Positive-definiteness rule
+--------------------------
+The IGMN recursion is a downdate whenever ``w > 0.382`` (the first update
+after creation has ``w = 1/2``) and then ``C_new`` is indefinite as soon as the
+downdate factor ``1 - b^T (S C S + a a^T)^-1 b`` reaches 0 (``d2 >= 4`` at
+``w = 1/2``).  Rule used here: the downdate vector ``b`` is shortened so that
+this factor is at least ``min_shrink``; the factor is exactly the ratio by
+which the downdate shrinks the variance along its worst direction, so no
+direction shrinks by more than ``min_shrink`` in one step and the matrix stays
+symmetric positive definite.
+
+Variance floor
+--------------
+A constant rate (``alpha_dims``) applied to repeated identical values shrinks
+the covariance geometrically towards zero.  When a component's conditional
+precision on dimension ``i`` exceeds ``1 / (variance_floor * sigma_ini_i^2)``,
+the component is rescaled along ``i`` (a diagonal congruence ``D Lam D``,
+exact in precision form) so that it equals that bound.  The rule never fires on
+well-conditioned data.
+
+Missing entries (NaN)
+---------------------
+Posteriors and the novelty test use the marginal over the observed entries.
+An unobserved entry never moves its mean.  ``missing_covariance="keep"``
+(default) gives it rate 0, so its variance is untouched and its covariances
+with the observed entries decay by ``sqrt(1 - w_observed)``.
+``missing_covariance="mean"`` is the upstream RL variant: the entry is filled
+with the component's own mean, which keeps rate ``w`` for the covariance and
+therefore shrinks that row and column by ``(1 - w)`` at every update.  A new
+component created from a vector with missing entries takes, for those entries,
+the model's conditional mean given the observed ones (``mean_ini`` when the
+model is empty).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import Literal
+
+import numpy as np
+from scipy.stats import chi2
+
+__all__ = ["IGMN"]
+
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+CovarianceUpdate = Literal["igmn", "exact"]
+MissingCovariance = Literal["keep", "mean"]
+
+
+# --------------------------------------------------------------------------
+# Small math steps (module level, one responsibility each)
+# --------------------------------------------------------------------------
+@lru_cache(maxsize=256)
+def _novelty_threshold(beta: float, df: int) -> float:
+    """Creation threshold ``chi2_{df, 1 - beta}`` of Algorithm 1, cached.
+
+    ``scipy.stats.chi2.ppf`` costs tens of microseconds, more than a whole
+    update, so the value is cached per ``(beta, df)``.
+    """
+    return float(chi2.ppf(1.0 - beta, df))
+
+
+def _matvec(mats: np.ndarray, vecs: np.ndarray) -> np.ndarray:
+    """Batched matrix-vector product.
+
+    Parameters
+    ----------
+    mats : ndarray of shape (K, D, D)
+    vecs : ndarray of shape (K, D)
+
+    Returns
+    -------
+    out : ndarray of shape (K, D), ``out[k] = mats[k] @ vecs[k]``.
+    """
+    return np.matmul(mats, vecs[:, :, None])[:, :, 0]
+
+
+def _mahalanobis(diff: np.ndarray, precisions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Squared Mahalanobis distance over all dims (eq. 1), and ``Lam e``.
+
+    Parameters
+    ----------
+    diff : ndarray of shape (K, D)
+    precisions : ndarray of shape (K, D, D)
+
+    Returns
+    -------
+    d2 : ndarray of shape (K,)
+    lam_e : ndarray of shape (K, D)
+        ``Lam_j (x - mu_j)``, reused by the rank-one update.
+    """
+    lam_e = _matvec(precisions, diff)
+    return (diff * lam_e).sum(1), lam_e
+
+
+def _marginal_mahalanobis(
+    diff: np.ndarray,
+    precisions: np.ndarray,
+    log_det: np.ndarray,
+    keep: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Squared Mahalanobis distance (eq. 1) and log|C| of the marginal over ``keep``.
+
+    The marginal of dims ``o`` has precision ``Lam_oo - Lam_om Lam_mm^-1 Lam_mo``
+    (Schur complement) and ``log|C_oo| = log|C| + log|Lam_mm|``; only the
+    small dropped block ``Lam_mm`` is ever factorised.
+
+    Parameters
+    ----------
+    diff : ndarray of shape (K, D)
+        ``x - mu_j``; entries outside ``keep`` are ignored.
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+        ``log|C_j|`` of the full covariance.
+    keep : ndarray of bool, shape (D,)
+        Dims of the marginal (at least one, not all).
+
+    Returns
+    -------
+    d2 : ndarray of shape (K,)
+    log_det_marginal : ndarray of shape (K,)
+    """
+    drop = ~keep
+    e = np.where(keep, diff, 0.0)
+    lam_e = _matvec(precisions, e)  # = Lam[:, :, keep] @ e_keep
+    lam_dd = precisions[:, drop][:, :, drop]
+    y = lam_e[:, drop]
+    z = np.linalg.solve(lam_dd, y[:, :, None])[:, :, 0]
+    d2 = (e * lam_e).sum(1) - (y * z).sum(1)
+    log_det_marginal = log_det + np.linalg.slogdet(lam_dd)[1]
+    # Rounding in the Schur complement can give -1e-16 for a point at the mean.
+    return np.maximum(d2, 0.0), log_det_marginal
+
+
+def _log_posteriors(d2: np.ndarray, log_det: np.ndarray, n_dims: int, sp: np.ndarray) -> np.ndarray:
+    """Log posteriors ``log p(j|x)`` (eqs. 2, 3, 13), normalised in log space.
+
+    Parameters
+    ----------
+    d2, log_det, sp : ndarray of shape (..., K)
+    n_dims : int
+        Dimension of the (marginal) Gaussian.
+
+    Returns
+    -------
+    log_post : ndarray of shape (..., K)
+    """
+    # The prior sp_j / sum(sp) only shifts by a constant that cancels.
+    log_joint = -0.5 * (d2 + log_det + n_dims * _LOG_2PI) + np.log(sp)
+    log_joint = log_joint - np.max(log_joint, axis=-1, keepdims=True)
+    return log_joint - np.log(np.sum(np.exp(log_joint), axis=-1, keepdims=True))
+
+
+def _update_precisions_uniform(
+    precisions: np.ndarray,
+    log_det: np.ndarray,
+    lam_e: np.ndarray,
+    d2: np.ndarray,
+    w: np.ndarray,
+    covariance_update: CovarianceUpdate,
+    min_shrink: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_update_precisions` when every dim of a component has the same rate ``w``.
+
+    Then ``a`` and ``b`` are both parallel to ``e`` and the two Sherman-Morrison
+    steps collapse to ``Lam_new = Lam_s + coef * u u^T`` with
+    ``Lam_s = Lam / (1 - w)``, ``u = Lam_s e``: one outer product of the
+    ``Lam e`` already computed for eq. (1).  Same result, same PD rule.
+
+    Parameters
+    ----------
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+    lam_e : ndarray of shape (K, D)
+        ``Lam e`` before the update.
+    d2 : ndarray of shape (K,)
+        ``e^T Lam e``.
+    w : ndarray of shape (K,)
+    covariance_update : {"igmn", "exact"}
+    min_shrink : float
+
+    Returns
+    -------
+    precisions, log_det, clipped : as :func:`_update_precisions`.
+    """
+    keep = 1.0 - w
+    d2s = d2 / keep  # e^T Lam_s e
+    dim = precisions.shape[1]
+    if covariance_update == "igmn":
+        kappa2 = w * keep * keep  # |a|^2 / |e|^2 = w (1 - w)^2
+        q = kappa2 * d2s
+        # Lam_a e = u / (1 + q), so r = b^T Lam_a b = w^2 d2s / (1 + q).
+        r = w * w * d2s / (1.0 + q)
+        r_max = 1.0 - min_shrink
+        clipped = r > r_max
+        shrink = np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)  # |b|^2 scale of the PD rule
+        r = np.minimum(r, r_max)
+        coef = -kappa2 / (1.0 + q) + w * w * shrink / ((1.0 + q) ** 2 * (1.0 - r))
+        log_factor = np.log1p(q) + np.log1p(-r)
+    else:
+        kappa2 = w * keep
+        q = kappa2 * d2s
+        coef = -kappa2 / (1.0 + q)
+        log_factor = np.log1p(q)
+        clipped = np.zeros(len(w), dtype=bool)
+    u = lam_e / keep[:, None]
+    prec = precisions / keep[:, None, None] + u[:, :, None] * (coef[:, None] * u)[:, None, :]
+    return prec, log_det + dim * np.log(keep) + log_factor, clipped
+
+
+def _update_precisions(
+    precisions: np.ndarray,
+    log_det: np.ndarray,
+    diff: np.ndarray,
+    rate: np.ndarray,
+    decay: np.ndarray,
+    covariance_update: CovarianceUpdate,
+    min_shrink: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact precision / log-determinant update of ``C_new = S C S + a a^T - b b^T``.
+
+    Parameters
+    ----------
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+    diff : ndarray of shape (K, D)
+        ``e = x - mu_old`` (eq. 6), zero at missing entries.
+    rate : ndarray of shape (K, D)
+        Per-dimension learning rate ``w`` of the mean (eqs. 7/8).
+    decay : ndarray of shape (K, D)
+        Rate by which the covariance is scaled, ``S = diag(sqrt(1 - decay))``;
+        equal to ``rate`` except at missing entries.
+    covariance_update : {"igmn", "exact"}
+    min_shrink : float
+        Lower bound of the downdate factor (positive-definiteness rule).
+
+    Returns
+    -------
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+    clipped : ndarray of bool, shape (K,)
+        Components whose downdate was shortened by the PD rule.
+    """
+    keep = 1.0 - decay
+    s = np.sqrt(keep)
+    # (S C S)^-1 = S^-1 Lam S^-1; log|S C S| = log|C| + sum log(1 - decay).
+    prec = precisions / (s[:, :, None] * s[:, None, :])
+    log_det = log_det + np.log(keep).sum(1)
+    if covariance_update == "igmn":
+        a = np.sqrt(rate) * (1.0 - rate) * diff  # sqrt(w) e*  (eq. 10)
+    else:
+        a = np.sqrt(rate * (1.0 - rate)) * diff
+    # Sherman-Morrison update with a a^T and the determinant lemma (eq. 12).
+    pa = _matvec(prec, a)
+    q = (a * pa).sum(1)
+    prec = prec - pa[:, :, None] * (pa / (1.0 + q)[:, None])[:, None, :]
+    log_det = log_det + np.log1p(q)
+    clipped = np.zeros(len(q), dtype=bool)
+    if covariance_update == "igmn":
+        b = rate * diff  # dmu (eq. 8)
+        pb = _matvec(prec, b)
+        r = (b * pb).sum(1)
+        r_max = 1.0 - min_shrink
+        clipped = r > r_max
+        if clipped.any():
+            # PD rule: shorten b so the downdate factor 1 - r equals min_shrink.
+            pb = pb * np.where(clipped, np.sqrt(r_max / np.where(clipped, r, 1.0)), 1.0)[:, None]
+            r = np.minimum(r, r_max)
+        prec = prec + pb[:, :, None] * (pb / (1.0 - r)[:, None])[:, None, :]
+        log_det = log_det + np.log1p(-r)
+    return prec, log_det, clipped
+
+
+def _apply_variance_floor(
+    precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rescale components whose conditional precision exceeds ``max_precision``.
+
+    Parameters
+    ----------
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+    max_precision : ndarray of shape (D,)
+
+    Returns
+    -------
+    precisions, log_det : rescaled copies (or the inputs when nothing exceeds).
+    """
+    diag = np.einsum("kii->ki", precisions)
+    if not (diag > max_precision).any():
+        return precisions, log_det
+    # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
+    # PD-preserving and exact; log|C| grows by -2 sum log d_i.
+    d = np.sqrt(np.minimum(max_precision / diag, 1.0))
+    return precisions * d[:, :, None] * d[:, None, :], log_det - 2.0 * np.log(d).sum(1)
+
+
+def _conditional_terms(
+    means: np.ndarray,
+    precisions: np.ndarray,
+    log_det: np.ndarray,
+    in_idx: np.ndarray,
+    out_idx: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-component terms of the Gaussian conditional ``p(x_t | x_i)``, from ``Lam`` alone.
+
+    Parameters
+    ----------
+    means : ndarray of shape (K, D)
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+    in_idx : ndarray of int, shape (I,)
+    out_idx : ndarray of int, shape (T,)
+
+    Returns
+    -------
+    mu_i : ndarray of shape (K, I)
+    mu_t : ndarray of shape (K, T)
+    prec_i : ndarray of shape (K, I, I)
+        Input-marginal precision ``Lam_ii - Lam_it Lam_tt^-1 Lam_ti``.
+    log_det_i : ndarray of shape (K,)
+        ``log|Sigma_ii| = log|C| + log|Lam_tt|``.
+    regression : ndarray of shape (K, T, I)
+        ``Lam_tt^-1 Lam_ti``; the conditional mean is ``mu_t - regression (x_i - mu_i)``.
+    cond_cov : ndarray of shape (K, T, T)
+        ``Cov(x_t | x_i) = Lam_tt^-1``.
+    """
+    lam_tt = precisions[:, out_idx][:, :, out_idx]
+    lam_ti = precisions[:, out_idx][:, :, in_idx]
+    lam_ii = precisions[:, in_idx][:, :, in_idx]
+    cond_cov = np.linalg.inv(lam_tt)
+    regression = np.matmul(cond_cov, lam_ti)
+    prec_i = lam_ii - np.matmul(np.swapaxes(lam_ti, 1, 2), regression)
+    log_det_i = log_det + np.linalg.slogdet(lam_tt)[1]
+    return means[:, in_idx], means[:, out_idx], prec_i, log_det_i, regression, cond_cov
+
+
+def _conditional(
+    x_in: np.ndarray,
+    terms: tuple[np.ndarray, ...],
+    sp: np.ndarray,
+    return_cov: bool,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Mixture conditional mean (and covariance) of the targets given the inputs.
+
+    Parameters
+    ----------
+    x_in : ndarray of shape (n, I)
+    terms : output of :func:`_conditional_terms`
+    sp : ndarray of shape (K,)
+    return_cov : bool
+
+    Returns
+    -------
+    mean : ndarray of shape (n, T)
+        ``sum_j p(j|x_i) x_t,j`` with posteriors from the input marginal.
+    cov : ndarray of shape (n, T, T) or None
+        Law of total covariance over components.
+    """
+    mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
+    diff = x_in[:, None, :] - mu_i[None]  # (n, K, I)
+    d2 = np.maximum(np.einsum("nki,kij,nkj->nk", diff, prec_i, diff), 0.0)
+    post = np.exp(_log_posteriors(d2, log_det_i[None], mu_i.shape[1], sp[None]))  # (n, K)
+    x_t = mu_t[None] - np.einsum("kti,nki->nkt", regression, diff)  # (n, K, T)
+    mean = np.einsum("nk,nkt->nt", post, x_t)
+    if not return_cov:
+        return mean, None
+    second = np.einsum("nk,ktu->ntu", post, cond_cov) + np.einsum("nk,nkt,nku->ntu", post, x_t, x_t)
+    cov = second - mean[:, :, None] * mean[:, None, :]
+    return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
+
+
+def _as_index_mask(dims: Sequence[int] | np.ndarray | None, dim: int, name: str) -> np.ndarray | None:
+    """Boolean mask of shape (dim,) from a list of dimension indices, or None."""
+    if dims is None:
+        return None
+    idx = np.asarray(dims)
+    if idx.ndim != 1 or (idx.size and not np.issubdtype(idx.dtype, np.integer)):
+        raise ValueError(f"{name} must be a 1-D sequence of integer indices, got {dims!r}")
+    if idx.size and (idx.min() < -dim or idx.max() >= dim):
+        raise ValueError(f"{name} has indices outside [0, {dim}): {idx.tolist()}")
+    mask = np.zeros(dim, dtype=bool)
+    mask[idx] = True
+    if mask.sum() != idx.size:
+        raise ValueError(f"{name} has repeated indices: {idx.tolist()}")
+    return mask
+
+
+# --------------------------------------------------------------------------
+# The estimator
+# --------------------------------------------------------------------------
+class IGMN:
+    """Incremental Gaussian Mixture Network (fast precision-matrix variant).
+
+    Parameters
+    ----------
+    dim : int
+        Dimension ``D`` of the joint vectors (inputs and outputs concatenated).
+    sigma_ini : float or array-like of shape (dim,)
+        Standard deviations of a new component (``sigma_ini`` of Algorithm 1;
+        its covariance is ``diag(sigma_ini**2)``).
+    beta : float, default=0.1
+        Novelty level in (0, 1]: a point creates a component when its squared
+        Mahalanobis distance to every component is at least
+        ``chi2.ppf(1 - beta, df)``, ``df`` the number of observed novelty dims.
+    novelty_dims : sequence of int, optional
+        Dims that enter the novelty test (their marginal).  Default: all.
+    alpha_dims : sequence of int, optional
+        Dims learned at the fixed rate ``w = p(j|x) * alpha`` instead of
+        ``p(j|x) / sp_j`` (the paper's separate rate for the Q-values).
+    alpha : float, default=0.1
+        Rate for ``alpha_dims``, in [0, 1).  May be changed between calls
+        (an annealing schedule); 0 freezes those dims.
+    covariance_update : {"igmn", "exact"}, default="igmn"
+        ``"igmn"``: the paper's recursion ``(1-w) C + w e* e*^T - dmu dmu^T``
+        with the PD rule below.  ``"exact"``: exact exponentially weighted
+        covariance ``(1-w) C + w (1-w) e e^T``, positive definite by construction.
+    min_shrink : float, default=0.1
+        PD rule: lower bound in (0, 1) of the IGMN downdate factor, i.e. the
+        fraction of variance a single update may leave along its worst direction.
+    variance_floor : float, default=1e-10
+        Conditional variance of dim ``i`` never falls below
+        ``variance_floor * sigma_ini_i**2``.
+    missing_covariance : {"keep", "mean"}, default="keep"
+        Covariance rule for missing (NaN) entries; see the module docstring.
+    mean_ini : float or array-like of shape (dim,), default=0.0
+        Value of entries no component informs: missing entries of a new
+        component when the model is empty, and ``recall`` of an empty model.
+    max_components : int, optional
+        Cap on the number of components; at the cap a novel point updates
+        the existing components instead of creating one.
+    v_min, sp_min : float, optional
+        Pruning (Algorithm 1 of the IGMN papers): after an update, components
+        with age ``v > v_min`` and ``sp < sp_min`` are removed.  Off unless
+        both are given.
+
+    Attributes
+    ----------
+    means_ : ndarray of shape (K, dim)
+    precisions_ : ndarray of shape (K, dim, dim)
+    log_det_covariances_ : ndarray of shape (K,)
+    sp_ : ndarray of shape (K,)
+        Posterior sums (eq. 5).
+    v_ : ndarray of shape (K,)
+        Ages (eq. 4).
+    priors_ : ndarray of shape (K,)
+        ``sp_ / sp_.sum()`` (eq. 13).
+    n_components_ : int
+    n_created_, n_pruned_, n_updates_, n_pd_clipped_ : int
+        Counters: components created and pruned, update steps, and component
+        updates whose downdate the PD rule shortened.
+    """
+
+    def __init__(
+        self,
+        dim: int,
+        sigma_ini: float | Sequence[float] | np.ndarray,
+        beta: float = 0.1,
+        *,
+        novelty_dims: Sequence[int] | np.ndarray | None = None,
+        alpha_dims: Sequence[int] | np.ndarray | None = None,
+        alpha: float = 0.1,
+        covariance_update: CovarianceUpdate = "igmn",
+        min_shrink: float = 0.1,
+        variance_floor: float = 1e-10,
+        missing_covariance: MissingCovariance = "keep",
+        mean_ini: float | Sequence[float] | np.ndarray = 0.0,
+        max_components: int | None = None,
+        v_min: float | None = None,
+        sp_min: float | None = None,
+    ) -> None:
+        self.dim = dim
+        self.sigma_ini = sigma_ini
+        self.beta = beta
+        self.novelty_dims = novelty_dims
+        self.alpha_dims = alpha_dims
+        self.alpha = alpha
+        self.covariance_update = covariance_update
+        self.min_shrink = min_shrink
+        self.variance_floor = variance_floor
+        self.missing_covariance = missing_covariance
+        self.mean_ini = mean_ini
+        self.max_components = max_components
+        self.v_min = v_min
+        self.sp_min = sp_min
+        self._check_parameters()
+        self.means_ = np.empty((0, dim))
+        self.precisions_ = np.empty((0, dim, dim))
+        self.log_det_covariances_ = np.empty(0)
+        self.sp_ = np.empty(0)
+        self.v_ = np.empty(0)
+        self.n_created_ = 0
+        self.n_pruned_ = 0
+        self.n_updates_ = 0
+        self.n_pd_clipped_ = 0
+
+    # ------------------------------------------------------------------ checks
+    def _check_parameters(self) -> None:
+        """Validate hyperparameters and derive the cached per-dim arrays."""
+        if not isinstance(self.dim, (int, np.integer)) or isinstance(self.dim, bool) or self.dim < 1:
+            raise ValueError(f"dim must be a positive integer, got {self.dim!r}")
+        dim = int(self.dim)
+        sigma = np.broadcast_to(np.asarray(self.sigma_ini, dtype=float), (dim,)) if np.ndim(self.sigma_ini) == 0 else np.asarray(self.sigma_ini, dtype=float)
+        if sigma.shape != (dim,):
+            raise ValueError(f"sigma_ini must be a scalar or have shape ({dim},), got shape {sigma.shape}")
+        if not (np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
+            raise ValueError(f"sigma_ini must be finite and > 0, got {self.sigma_ini!r}")
+        self._check_beta(self.beta)
+        self._check_alpha(self.alpha)
+        if self.covariance_update not in ("igmn", "exact"):
+            raise ValueError(f"covariance_update must be 'igmn' or 'exact', got {self.covariance_update!r}")
+        if self.missing_covariance not in ("keep", "mean"):
+            raise ValueError(f"missing_covariance must be 'keep' or 'mean', got {self.missing_covariance!r}")
+        if not 0.0 < self.min_shrink < 1.0:
+            raise ValueError(f"min_shrink must be in (0, 1), got {self.min_shrink!r}")
+        if not 0.0 < self.variance_floor < 1.0:
+            raise ValueError(f"variance_floor must be in (0, 1), got {self.variance_floor!r}")
+        mean_ini = np.broadcast_to(np.asarray(self.mean_ini, dtype=float), (dim,)) if np.ndim(self.mean_ini) == 0 else np.asarray(self.mean_ini, dtype=float)
+        if mean_ini.shape != (dim,) or not np.all(np.isfinite(mean_ini)):
+            raise ValueError(f"mean_ini must be a finite scalar or have shape ({dim},), got {self.mean_ini!r}")
+        if self.max_components is not None and (
+            not isinstance(self.max_components, (int, np.integer)) or self.max_components < 1
+        ):
+            raise ValueError(f"max_components must be a positive integer or None, got {self.max_components!r}")
+        if (self.v_min is None) != (self.sp_min is None):
+            raise ValueError("pruning needs both v_min and sp_min (or neither)")
+        self._novelty_mask = _as_index_mask(self.novelty_dims, dim, "novelty_dims")
+        if self._novelty_mask is not None and not self._novelty_mask.any():
+            raise ValueError("novelty_dims must name at least one dimension")
+        alpha_mask = _as_index_mask(self.alpha_dims, dim, "alpha_dims")
+        self._alpha_mask = alpha_mask if alpha_mask is not None and alpha_mask.any() else None
+        self._sigma2 = np.array(sigma, dtype=float) ** 2
+        self._mean_ini = np.array(mean_ini, dtype=float)
+        self._max_precision = 1.0 / (self.variance_floor * self._sigma2)
+        self._prec_ini = np.diag(1.0 / self._sigma2)
+        self._log_det_ini = float(np.sum(np.log(self._sigma2)))
+
+    @staticmethod
+    def _check_beta(beta: float) -> None:
+        if not (isinstance(beta, (float, int, np.floating, np.integer)) and 0.0 < beta <= 1.0):
+            raise ValueError(f"beta must be in (0, 1], got {beta!r}")
+
+    @staticmethod
+    def _check_alpha(alpha: float) -> None:
+        if not (isinstance(alpha, (float, int, np.floating, np.integer)) and 0.0 <= alpha < 1.0):
+            raise ValueError(f"alpha must be in [0, 1), got {alpha!r}")
+
+    def _check_row(self, x: np.ndarray | Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """Validate one training vector.
+
+        Returns
+        -------
+        row : ndarray of shape (dim,), a float64 copy
+        missing : ndarray of bool, shape (dim,)
+        """
+        row = np.array(x, dtype=float)
+        if row.shape != (self.dim,):
+            raise ValueError(f"expected a vector of shape ({self.dim},), got shape {row.shape}")
+        missing = np.isnan(row)
+        if np.isinf(row).any():
+            raise ValueError(f"input contains inf at dims {np.flatnonzero(np.isinf(row)).tolist()}")
+        if missing.all():
+            raise ValueError("input has no observed entry (all NaN)")
+        return row, missing
+
+    # -------------------------------------------------------------- properties
+    @property
+    def n_components_(self) -> int:
+        return len(self.sp_)
+
+    @property
+    def priors_(self) -> np.ndarray:
+        return self.sp_ / np.sum(self.sp_) if len(self.sp_) else self.sp_.copy()
+
+    # ---------------------------------------------------------------- learning
+    def learn(self, x: np.ndarray | Sequence[float]) -> IGMN:
+        """Learn one vector (Algorithm 1, one iteration).
+
+        Parameters
+        ----------
+        x : array-like of shape (dim,)
+            May hold NaN for missing entries; no inf, not all NaN.
+
+        Returns
+        -------
+        self
+        """
+        self._check_beta(self.beta)
+        self._check_alpha(self.alpha)
+        self._learn_row(*self._check_row(x))
+        return self
+
+    def partial_fit(self, X: np.ndarray | Sequence[Sequence[float]]) -> IGMN:
+        """Learn the rows of ``X`` in order (one pass).
+
+        All rows are validated before the first is learned, so a bad row
+        leaves the model unchanged.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, dim)
+
+        Returns
+        -------
+        self
+        """
+        self._check_beta(self.beta)
+        self._check_alpha(self.alpha)
+        rows = np.array(X, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != self.dim:
+            raise ValueError(f"expected an array of shape (n_samples, {self.dim}), got shape {rows.shape}")
+        if np.isinf(rows).any():
+            raise ValueError(f"input contains inf in rows {np.flatnonzero(np.isinf(rows).any(axis=1)).tolist()}")
+        missing = np.isnan(rows)
+        all_nan = missing.all(axis=1)
+        if all_nan.any():
+            raise ValueError(f"rows {np.flatnonzero(all_nan).tolist()} have no observed entry (all NaN)")
+        for row, row_missing in zip(rows, missing):
+            self._learn_row(row, row_missing)
+        return self
+
+    def _learn_row(self, x: np.ndarray, missing: np.ndarray) -> None:
+        """Novelty test, then create or update (Algorithm 1 body) for a validated row.
+
+        Parameters
+        ----------
+        x : ndarray of shape (dim,)
+        missing : ndarray of bool, shape (dim,)
+        """
+        if not missing.any():
+            if self.n_components_ == 0:
+                self._create(x, None)
+                return
+            diff = x - self.means_  # eq. 6
+            d2, lam_e = _mahalanobis(diff, self.precisions_)  # eq. 1
+            if self._novelty_mask is None:
+                d2_nov, df = d2, self.dim
+            else:
+                d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, self._novelty_mask)[0]
+                df = int(self._novelty_mask.sum())
+            if self._is_novel(d2_nov, df):
+                self._create(x, None)
+                return
+            post = self._posteriors(d2, self.log_det_covariances_, self.dim)
+            if self._alpha_mask is None:
+                self._update_uniform(diff, post, lam_e, d2)
+            else:
+                self._update_general(diff, post, None)
+            self._prune()
+            return
+        if self.n_components_ == 0:
+            self._create(x, missing)
+            return
+        observed = ~missing
+        diff = np.where(observed, x, 0.0) - self.means_
+        diff[:, missing] = 0.0  # an unobserved entry has no error
+        d2, log_det_o = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)
+        nov_keep = observed if self._novelty_mask is None else self._novelty_mask & observed
+        df = int(nov_keep.sum())
+        if df == 0:
+            d2_nov = np.zeros_like(d2)  # no observed novelty dim: nothing to be novel in
+        elif self._novelty_mask is None:
+            d2_nov = d2
+        else:
+            d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, nov_keep)[0]
+        if self._is_novel(d2_nov, df):
+            self._create(x, missing)
+            return
+        self._update_general(diff, self._posteriors(d2, log_det_o, int(observed.sum())), missing)
+        self._prune()
+
+    def _is_novel(self, d2: np.ndarray, df: int) -> bool:
+        """Algorithm 1's test: no component closer than ``chi2_{df, 1-beta}``, and room to create."""
+        if df == 0 or (self.max_components is not None and self.n_components_ >= self.max_components):
+            return False
+        return bool(np.all(d2 >= _novelty_threshold(float(self.beta), df)))
+
+    def _posteriors(self, d2: np.ndarray, log_det: np.ndarray, n_dims: int) -> np.ndarray:
+        """``p(j|x)`` (eq. 3) of shape (K,); exactly 1 for a single component."""
+        if self.n_components_ == 1:
+            return np.ones(1)
+        return np.exp(_log_posteriors(d2, log_det, n_dims, self.sp_))
+
+    def _update_uniform(self, diff: np.ndarray, post: np.ndarray, lam_e: np.ndarray, d2: np.ndarray) -> None:
+        """Algorithm 2 when all dims share the rate ``w = p / sp`` (eqs. 4-9, 12)."""
+        sp = self.sp_ + post  # eq. 5
+        w = post / sp  # eq. 7
+        prec, log_det, clipped = _update_precisions_uniform(
+            self.precisions_, self.log_det_covariances_, lam_e, d2, w, self.covariance_update, self.min_shrink
+        )
+        self._commit_update(w[:, None] * diff, prec, log_det, sp, clipped)
+
+    def _update_general(self, diff: np.ndarray, post: np.ndarray, missing: np.ndarray | None) -> None:
+        """Algorithm 2 with per-dimension rates (``alpha_dims``) and/or missing entries.
+
+        Parameters
+        ----------
+        diff : ndarray of shape (K, D)
+            ``x - mu_j`` with zeros at missing entries (eq. 6).
+        post : ndarray of shape (K,)
+            Posteriors ``p(j|x)`` (eq. 3).
+        missing : ndarray of bool, shape (D,), or None
+        """
+        sp = self.sp_ + post  # eq. 5
+        rate = np.repeat((post / sp)[:, None], self.dim, axis=1)  # eq. 7
+        if self._alpha_mask is not None:
+            rate[:, self._alpha_mask] = (post * self.alpha)[:, None]  # paper's alpha variant
+        decay = rate
+        if missing is not None:
+            if self.missing_covariance == "keep":
+                decay = rate.copy()
+                decay[:, missing] = 0.0
+            rate = rate.copy()
+            rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
+        prec, log_det, clipped = _update_precisions(
+            self.precisions_, self.log_det_covariances_, diff, rate, decay, self.covariance_update, self.min_shrink
+        )
+        self._commit_update(rate * diff, prec, log_det, sp, clipped)
+
+    def _commit_update(
+        self, delta_mu: np.ndarray, prec: np.ndarray, log_det: np.ndarray, sp: np.ndarray, clipped: np.ndarray
+    ) -> None:
+        """Apply the variance floor, then store the new parameters (eqs. 4, 9)."""
+        prec, log_det = _apply_variance_floor(prec, log_det, self._max_precision)
+        self.means_ = self.means_ + delta_mu  # eqs. 8, 9
+        self.precisions_ = prec
+        self.log_det_covariances_ = log_det
+        self.sp_ = sp
+        self.v_ = self.v_ + 1.0  # eq. 4
+        self.n_updates_ += 1
+        self.n_pd_clipped_ += int(clipped.sum())
+
+    def _create(self, x: np.ndarray, missing: np.ndarray | None) -> None:
+        """Add a component at ``x`` with covariance ``diag(sigma_ini**2)`` (Algorithm 3)."""
+        mean = x.copy()
+        if missing is not None:
+            if self.n_components_ == 0:
+                mean[missing] = self._mean_ini[missing]
+            else:
+                in_idx, out_idx = np.flatnonzero(~missing), np.flatnonzero(missing)
+                terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, in_idx, out_idx)
+                mean[missing] = _conditional(x[None, in_idx], terms, self.sp_, False)[0][0]
+        self.means_ = np.concatenate([self.means_, mean[None]])
+        self.precisions_ = np.concatenate([self.precisions_, self._prec_ini[None]])
+        self.log_det_covariances_ = np.append(self.log_det_covariances_, self._log_det_ini)
+        self.sp_ = np.append(self.sp_, 1.0)
+        self.v_ = np.append(self.v_, 1.0)
+        self.n_created_ += 1
+
+    def _prune(self) -> None:
+        """Remove components with ``v > v_min`` and ``sp < sp_min``."""
+        if self.v_min is None or self.sp_min is None:
+            return
+        remove = (self.v_ > self.v_min) & (self.sp_ < self.sp_min)
+        if remove.any():
+            keep = ~remove
+            self.means_ = self.means_[keep]
+            self.precisions_ = self.precisions_[keep]
+            self.log_det_covariances_ = self.log_det_covariances_[keep]
+            self.sp_ = self.sp_[keep]
+            self.v_ = self.v_[keep]
+            self.n_pruned_ += int(remove.sum())
+
+    # ------------------------------------------------------------------ recall
+    def recall(
+        self,
+        x_in: np.ndarray | Sequence[float],
+        n_inputs: int | None = None,
+        return_cov: bool = False,
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Conditional mean of the last ``dim - n_inputs`` entries given the first ``n_inputs``.
+
+        Parameters
+        ----------
+        x_in : array-like of shape (n_inputs,) or (n_samples, n_inputs)
+        n_inputs : int, optional
+            Defaults to ``x_in.shape[-1]``.
+        return_cov : bool, default=False
+            Also return the mixture's conditional covariance.
+
+        Returns
+        -------
+        mean : ndarray of shape (n_targets,) or (n_samples, n_targets)
+        cov : ndarray of shape (n_targets, n_targets) or (n_samples, n_targets, n_targets)
+            Only when ``return_cov``.
+        """
+        X = np.asarray(x_in, dtype=float)
+        single = X.ndim == 1
+        if X.ndim not in (1, 2):
+            raise ValueError(f"x_in must have shape (n_inputs,) or (n_samples, n_inputs), got shape {X.shape}")
+        X = X.reshape(1, -1) if single else X
+        n_in = X.shape[1] if n_inputs is None else n_inputs
+        if not isinstance(n_in, (int, np.integer)) or not 0 < n_in < self.dim:
+            raise ValueError(f"n_inputs must be an integer in [1, {self.dim - 1}], got {n_in!r}")
+        if X.shape[1] != n_in:
+            raise ValueError(f"x_in has {X.shape[1]} inputs per row, expected n_inputs={n_in}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("x_in contains NaN or inf")
+        if self.n_components_ == 0:
+            mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
+            cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
+        else:
+            terms = _conditional_terms(
+                self.means_, self.precisions_, self.log_det_covariances_, np.arange(n_in), np.arange(n_in, self.dim)
+            )
+            mean, cov = _conditional(X, terms, self.sp_, return_cov)
+        if single:
+            mean = mean[0]
+            cov = cov[0] if cov is not None else None
+        return (mean, cov) if return_cov else mean
+
+    def _marginal_log_joint(self, X: np.ndarray) -> np.ndarray:
+        """``log p(x_o|j) + log p(j)`` over each row's observed entries, shape (n, K)."""
+        out = np.empty((len(X), self.n_components_))
+        log_prior = np.log(self.priors_)
+        missing = np.isnan(X)
+        full = ~missing.any(axis=1)
+        if full.any():
+            diff = X[full][:, None, :] - self.means_[None]  # (n, K, D)
+            d2 = np.einsum("nki,kij,nkj->nk", diff, self.precisions_, diff)
+            out[full] = -0.5 * (d2 + self.log_det_covariances_ + self.dim * _LOG_2PI) + log_prior
+        for i in np.flatnonzero(~full):  # rows with their own marginal: a loop over rows, not over K
+            observed = ~missing[i]
+            diff = np.where(observed, X[i], 0.0) - self.means_
+            d2, log_det = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)
+            out[i] = -0.5 * (d2 + log_det + observed.sum() * _LOG_2PI) + log_prior
+        return out
+
+    def _check_samples(self, X: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+        rows = np.array(X, dtype=float)
+        rows = rows.reshape(1, -1) if rows.ndim == 1 else rows
+        if rows.ndim != 2 or rows.shape[1] != self.dim:
+            raise ValueError(f"expected an array of shape (n_samples, {self.dim}), got shape {rows.shape}")
+        if np.isinf(rows).any() or np.isnan(rows).all(axis=1).any():
+            raise ValueError("rows must be free of inf and have at least one observed (non-NaN) entry")
+        if self.n_components_ == 0:
+            raise ValueError("the model has no component yet: call learn() first")
+        return rows
+
+    def predict_proba(self, X: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+        """Posteriors ``p(j|x)`` (eq. 3) from each row's observed entries.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, dim)
+            NaN marks a missing entry.
+
+        Returns
+        -------
+        resp : ndarray of shape (n_samples, K)
+        """
+        log_joint = self._marginal_log_joint(self._check_samples(X))
+        log_joint -= log_joint.max(axis=1, keepdims=True)
+        resp = np.exp(log_joint)
+        return resp / resp.sum(axis=1, keepdims=True)
+
+    def score_samples(self, X: np.ndarray | Sequence[Sequence[float]]) -> np.ndarray:
+        """Log density of the mixture (marginal over each row's observed entries).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, dim)
+
+        Returns
+        -------
+        log_prob : ndarray of shape (n_samples,)
+        """
+        log_joint = self._marginal_log_joint(self._check_samples(X))
+        top = log_joint.max(axis=1)
+        return top + np.log(np.exp(log_joint - top[:, None]).sum(axis=1))
+
+    def __repr__(self) -> str:
+        return f"IGMN(dim={self.dim}, beta={self.beta}, n_components={self.n_components_})"
