@@ -246,7 +246,8 @@ def _update_precisions_uniform(
         log_factor = np.log1p(q)
         clipped = np.zeros(len(w), dtype=bool)
     u = lam_e / keep[:, None]
-    prec = precisions / keep[:, None, None] + u[:, :, None] * (coef[:, None] * u)[:, None, :]
+    # Outer product first, then the scalar: keeps the matrix exactly symmetric.
+    prec = precisions / keep[:, None, None] + coef[:, None, None] * (u[:, :, None] * u[:, None, :])
     return prec, log_det + dim * np.log(keep) + log_factor, clipped
 
 
@@ -295,7 +296,7 @@ def _update_precisions(
     # Sherman-Morrison update with a a^T and the determinant lemma (eq. 12).
     pa = _matvec(prec, a)
     q = (a * pa).sum(1)
-    prec = prec - pa[:, :, None] * (pa / (1.0 + q)[:, None])[:, None, :]
+    prec = prec - (pa[:, :, None] * pa[:, None, :]) / (1.0 + q)[:, None, None]
     log_det = log_det + np.log1p(q)
     clipped = np.zeros(len(q), dtype=bool)
     if covariance_update == "igmn":
@@ -308,7 +309,7 @@ def _update_precisions(
             # PD rule: shorten b so the downdate factor 1 - r equals min_shrink.
             pb = pb * np.where(clipped, np.sqrt(r_max / np.where(clipped, r, 1.0)), 1.0)[:, None]
             r = np.minimum(r, r_max)
-        prec = prec + pb[:, :, None] * (pb / (1.0 - r)[:, None])[:, None, :]
+        prec = prec + (pb[:, :, None] * pb[:, None, :]) / (1.0 - r)[:, None, None]
         log_det = log_det + np.log1p(-r)
     return prec, log_det, clipped
 
@@ -334,7 +335,7 @@ def _apply_variance_floor(
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
     # PD-preserving and exact; log|C| grows by -2 sum log d_i.
     d = np.sqrt(np.minimum(max_precision / diag, 1.0))
-    return precisions * d[:, :, None] * d[:, None, :], log_det - 2.0 * np.log(d).sum(1)
+    return precisions * (d[:, :, None] * d[:, None, :]), log_det - 2.0 * np.log(d).sum(1)
 
 
 def _conditional_terms(
@@ -400,14 +401,17 @@ def _conditional(
         Law of total covariance over components.
     """
     mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
-    diff = x_in[:, None, :] - mu_i[None]  # (n, K, I)
-    d2 = np.maximum(np.einsum("nki,kij,nkj->nk", diff, prec_i, diff), 0.0)
-    post = np.exp(_log_posteriors(d2, log_det_i[None], mu_i.shape[1], sp[None]))  # (n, K)
-    x_t = mu_t[None] - np.einsum("kti,nki->nkt", regression, diff)  # (n, K, T)
-    mean = np.einsum("nk,nkt->nt", post, x_t)
+    diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
+    d2 = np.maximum((np.matmul(diff, prec_i) * diff).sum(2), 0.0)  # (K, n)
+    if len(sp) == 1:
+        post = np.ones((1, len(x_in)))
+    else:
+        post = np.exp(_log_posteriors(d2.T, log_det_i[None], mu_i.shape[1], sp[None])).T  # (K, n)
+    x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
+    mean = (post[:, :, None] * x_t).sum(0)
     if not return_cov:
         return mean, None
-    second = np.einsum("nk,ktu->ntu", post, cond_cov) + np.einsum("nk,nkt,nku->ntu", post, x_t, x_t)
+    second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
     cov = second - mean[:, :, None] * mean[:, None, :]
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
@@ -535,6 +539,7 @@ class IGMN:
         self.n_pruned_ = 0
         self.n_updates_ = 0
         self.n_pd_clipped_ = 0
+        self._recall_cache: tuple | None = None
 
     # ------------------------------------------------------------------ checks
     def _check_parameters(self) -> None:
@@ -542,7 +547,11 @@ class IGMN:
         if not isinstance(self.dim, (int, np.integer)) or isinstance(self.dim, bool) or self.dim < 1:
             raise ValueError(f"dim must be a positive integer, got {self.dim!r}")
         dim = int(self.dim)
-        sigma = np.broadcast_to(np.asarray(self.sigma_ini, dtype=float), (dim,)) if np.ndim(self.sigma_ini) == 0 else np.asarray(self.sigma_ini, dtype=float)
+        sigma = (
+            np.broadcast_to(np.asarray(self.sigma_ini, dtype=float), (dim,))
+            if np.ndim(self.sigma_ini) == 0
+            else np.asarray(self.sigma_ini, dtype=float)
+        )
         if sigma.shape != (dim,):
             raise ValueError(f"sigma_ini must be a scalar or have shape ({dim},), got shape {sigma.shape}")
         if not (np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
@@ -557,7 +566,11 @@ class IGMN:
             raise ValueError(f"min_shrink must be in (0, 1), got {self.min_shrink!r}")
         if not 0.0 < self.variance_floor < 1.0:
             raise ValueError(f"variance_floor must be in (0, 1), got {self.variance_floor!r}")
-        mean_ini = np.broadcast_to(np.asarray(self.mean_ini, dtype=float), (dim,)) if np.ndim(self.mean_ini) == 0 else np.asarray(self.mean_ini, dtype=float)
+        mean_ini = (
+            np.broadcast_to(np.asarray(self.mean_ini, dtype=float), (dim,))
+            if np.ndim(self.mean_ini) == 0
+            else np.asarray(self.mean_ini, dtype=float)
+        )
         if mean_ini.shape != (dim,) or not np.all(np.isfinite(mean_ini)):
             raise ValueError(f"mean_ini must be a finite scalar or have shape ({dim},), got {self.mean_ini!r}")
         if self.max_components is not None and (
@@ -842,10 +855,7 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            terms = _conditional_terms(
-                self.means_, self.precisions_, self.log_det_covariances_, np.arange(n_in), np.arange(n_in, self.dim)
-            )
-            mean, cov = _conditional(X, terms, self.sp_, return_cov)
+            mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov)
         if single:
             mean = mean[0]
             cov = cov[0] if cov is not None else None
@@ -910,6 +920,28 @@ class IGMN:
         log_joint = self._marginal_log_joint(self._check_samples(X))
         top = log_joint.max(axis=1)
         return top + np.log(np.exp(log_joint - top[:, None]).sum(axis=1))
+
+    def _recall_terms(self, n_in: int) -> tuple[np.ndarray, ...]:
+        """Conditional terms for inputs ``[:n_in]``, cached until the parameters change.
+
+        Every update *replaces* the parameter arrays (never writes into them), so
+        holding references and comparing identities is an exact staleness test.
+        The fitted attributes are therefore read-only to users.
+        """
+        key = (n_in, self.means_, self.precisions_, self.log_det_covariances_)
+        cached = self._recall_cache
+        if cached is not None and cached[0] == n_in and all(a is b for a, b in zip(cached[1:4], key[1:])):
+            return cached[4]
+        terms = _conditional_terms(
+            self.means_, self.precisions_, self.log_det_covariances_, np.arange(n_in), np.arange(n_in, self.dim)
+        )
+        self._recall_cache = (*key, terms)
+        return terms
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_recall_cache"] = None  # derived data; keeps pickles small and comparable
+        return state
 
     def __repr__(self) -> str:
         return f"IGMN(dim={self.dim}, beta={self.beta}, n_components={self.n_components_})"

@@ -1,0 +1,454 @@
+"""The IGMN estimator against direct computation (issue 2, acceptance 1-3)."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.stats import chi2, multivariate_normal
+
+from sb3_qigmn import IGMN
+from sb3_qigmn.reference import NaiveIGMN
+
+DIM = 6
+
+OPTION_SETS = {
+    "paper": {},
+    "exact": {"covariance_update": "exact"},
+    "alpha": {"alpha_dims": [4, 5], "alpha": 0.3},
+    "novelty-subset": {"novelty_dims": [0, 1, 2, 3]},
+    "missing-mean-rule": {"missing_covariance": "mean", "alpha_dims": [4, 5], "alpha": 0.2},
+    "pd-tight": {"min_shrink": 0.5},
+}
+
+
+def _stream(seed: int, n: int = 500, missing: bool = False) -> np.ndarray:
+    """Points around three centres; with ``missing``, half the rows lose one of the last two dims."""
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(scale=4.0, size=(3, DIM))
+    X = centres[rng.integers(3, size=n)] + rng.normal(size=(n, DIM))
+    if missing:
+        rows = np.flatnonzero(rng.random(n) < 0.5)
+        X[rows, rng.choice([4, 5], size=len(rows))] = np.nan
+    return X
+
+
+def _twin_models(options: dict, **kw) -> tuple[IGMN, NaiveIGMN]:
+    return IGMN(DIM, 1.5, beta=0.05, **options, **kw), NaiveIGMN(DIM, 1.5, beta=0.05, **options, **kw)
+
+
+def _assert_spd(prec: np.ndarray) -> None:
+    assert np.all(np.isfinite(prec))
+    np.testing.assert_array_equal(prec, np.swapaxes(prec, 1, 2))
+    np.linalg.cholesky(prec)  # raises LinAlgError unless positive definite
+
+
+# ---------------------------------------------------------------------------
+# 1. Exactness against the covariance-form recursion with explicit inverses
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("missing", [False, True], ids=["complete", "missing"])
+@pytest.mark.parametrize("name", list(OPTION_SETS))
+def test_precision_and_log_det_match_explicit_recursion(name: str, missing: bool) -> None:
+    fast, naive = _twin_models(OPTION_SETS[name])
+    for t, x in enumerate(_stream(seed=hash(name) % 1000, missing=missing)):
+        fast.learn(x)
+        naive.learn(x)
+        assert fast.n_components_ == naive.n_components_, f"component count diverged at step {t}"
+        if t % 50 == 49:  # check along the way, not only at the end
+            np.testing.assert_allclose(fast.precisions_, np.linalg.inv(naive.covariances_), rtol=1e-8, atol=1e-12)
+    assert fast.n_components_ >= 3, "the stream should exercise several components"
+    np.testing.assert_allclose(fast.precisions_, np.linalg.inv(naive.covariances_), rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(fast.log_det_covariances_, np.linalg.slogdet(naive.covariances_)[1], rtol=1e-8)
+    np.testing.assert_allclose(fast.means_, naive.means_, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(fast.sp_, naive.sp_, rtol=1e-10)
+    assert fast.n_pd_clipped_ == naive.n_pd_clipped_
+
+
+def test_paper_stream_exercises_the_pd_rule() -> None:
+    """The recursion goes indefinite in practice; the rule must fire and agree with the reference."""
+    fast, naive = _twin_models({})
+    for x in _stream(seed=3):
+        fast.learn(x)
+        naive.learn(x)
+    assert fast.n_pd_clipped_ > 0
+    _assert_spd(fast.precisions_)
+
+
+def test_uniform_fast_path_equals_general_path() -> None:
+    """The collapsed single-outer-product update equals the two Sherman-Morrison steps."""
+    from sb3_qigmn.igmn import _mahalanobis, _update_precisions, _update_precisions_uniform
+
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(4, DIM, DIM))
+    prec = np.linalg.inv(A @ np.swapaxes(A, 1, 2) + np.eye(DIM))
+    log_det = -np.linalg.slogdet(prec)[1]
+    diff = rng.normal(scale=2.0, size=(4, DIM))
+    w = np.array([0.5, 0.3, 0.05, 0.45])
+    rate = np.repeat(w[:, None], DIM, axis=1)
+    d2, lam_e = _mahalanobis(diff, prec)
+    for rule in ("igmn", "exact"):
+        got = _update_precisions_uniform(prec, log_det, lam_e, d2, w, rule, 0.1)
+        want = _update_precisions(prec, log_det, diff, rate, rate, rule, 0.1)
+        for g, h in zip(got, want):
+            np.testing.assert_allclose(g, h, rtol=1e-10, atol=1e-12)
+    assert got[2].any() or rule == "exact"
+
+
+def test_recall_one_component_is_the_exact_gaussian_conditional() -> None:
+    fast, naive = IGMN(DIM, 2.0, max_components=1), NaiveIGMN(DIM, 2.0, max_components=1)
+    rng = np.random.default_rng(1)
+    L = rng.normal(size=(DIM, DIM))
+    for x in rng.multivariate_normal(np.arange(DIM), L @ L.T + np.eye(DIM), size=300):
+        fast.learn(x)
+        naive.learn(x)
+    C, mu = naive.covariances_[0], naive.means_[0]
+    for n_in in (1, 3, 5):
+        X = rng.normal(size=(7, n_in)) + mu[:n_in]
+        mean, cov = fast.recall(X, return_cov=True)
+        gain = C[n_in:, :n_in] @ np.linalg.inv(C[:n_in, :n_in])
+        want_mean = mu[n_in:] + (X - mu[:n_in]) @ gain.T
+        want_cov = C[n_in:, n_in:] - gain @ C[:n_in, n_in:]
+        np.testing.assert_allclose(mean, want_mean, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(cov, np.broadcast_to(want_cov, cov.shape), rtol=1e-8, atol=1e-10)
+
+
+def test_recall_several_components_is_posterior_weighted_exact_conditional() -> None:
+    fast, naive = _twin_models({})
+    for x in _stream(seed=5):
+        fast.learn(x)
+        naive.learn(x)
+    K, n_in = fast.n_components_, 4
+    assert K >= 3
+    rng = np.random.default_rng(2)
+    X = naive.means_[rng.integers(K, size=5), :n_in] + rng.normal(scale=0.5, size=(5, n_in))
+    mean, cov = fast.recall(X, n_inputs=n_in, return_cov=True)
+    C, mu, prior = naive.covariances_, naive.means_, naive.sp_ / naive.sp_.sum()
+    for row, m, c in zip(X, mean, cov):
+        # posteriors from the input marginal, by scipy
+        dens = np.array([multivariate_normal(mu[k, :n_in], C[k, :n_in, :n_in]).pdf(row) for k in range(K)])
+        post = dens * prior / np.sum(dens * prior)
+        conds = [
+            mu[k, n_in:] + C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], row - mu[k, :n_in])
+            for k in range(K)
+        ]
+        covs = [
+            C[k, n_in:, n_in:] - C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], C[k, :n_in, n_in:])
+            for k in range(K)
+        ]
+        want = sum(p * x_t for p, x_t in zip(post, conds))
+        want_cov = sum(p * (S + np.outer(x_t, x_t)) for p, x_t, S in zip(post, conds, covs)) - np.outer(want, want)
+        np.testing.assert_allclose(m, want, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(c, want_cov, rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.parametrize("with_nan", [False, True])
+def test_posteriors_match_scipy_multivariate_normal(with_nan: bool) -> None:
+    fast, naive = _twin_models({})
+    for x in _stream(seed=7):
+        fast.learn(x)
+        naive.learn(x)
+    rng = np.random.default_rng(3)
+    X = fast.means_[rng.integers(fast.n_components_, size=6)] + rng.normal(size=(6, DIM))
+    if with_nan:
+        X[::2, 5] = np.nan
+        X[1::2, [0, 2]] = np.nan
+    C, mu, prior = naive.covariances_, naive.means_, naive.sp_ / naive.sp_.sum()
+    resp = fast.predict_proba(X)
+    for row, r in zip(X, resp):
+        o = ~np.isnan(row)
+        dens = np.array([multivariate_normal(mu[k, o], C[k][np.ix_(o, o)]).logpdf(row[o]) for k in range(len(mu))])
+        lj = dens + np.log(prior)
+        np.testing.assert_allclose(r, np.exp(lj - np.logaddexp.reduce(lj)), rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(fast.score_samples(row[None])[0], np.logaddexp.reduce(lj), rtol=1e-10)
+
+
+def test_novelty_threshold_is_chi2_ppf() -> None:
+    """A point just inside chi2_{D,1-beta} updates, just outside creates (one unit-variance component)."""
+    beta = 0.1
+    radius = np.sqrt(chi2.ppf(1 - beta, DIM))
+    for scale, created in ((0.999, False), (1.001, True)):
+        m = IGMN(DIM, 1.0, beta=beta)
+        m.learn(np.zeros(DIM))
+        m.learn(np.r_[radius * scale, np.zeros(DIM - 1)])
+        assert (m.n_components_ == 2) is created
+
+
+def test_novelty_on_subset_uses_its_degrees_of_freedom() -> None:
+    m = IGMN(DIM, 1.0, beta=0.1, novelty_dims=[0, 1])
+    m.learn(np.zeros(DIM))
+    far_in_ignored_dims = np.r_[0.0, 0.0, 50.0, 50.0, 50.0, 50.0]
+    m.learn(far_in_ignored_dims)
+    assert m.n_components_ == 1
+    m.learn(np.r_[np.sqrt(chi2.ppf(0.9, 2)) * 1.5, 0, 0, 0, 0, 0])
+    assert m.n_components_ == 2
+
+
+# ---------------------------------------------------------------------------
+# Missing entries
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("rule", ["keep", "mean"])
+def test_missing_entry_does_not_move_its_mean(rule: str) -> None:
+    m = IGMN(3, 1.0, beta=1e-6, missing_covariance=rule)
+    m.partial_fit([[0.0, 0.0, 0.0], [0.5, -0.5, 1.0], [0.2, 0.1, -0.4]])
+    before = m.means_.copy()
+    var_before = np.linalg.inv(m.precisions_[0])[2, 2]
+    m.learn([1.0, 1.0, np.nan])
+    assert m.means_[0, 2] == before[0, 2]
+    assert m.means_[0, 0] != before[0, 0]
+    var_after = np.linalg.inv(m.precisions_[0])[2, 2]
+    if rule == "keep":
+        np.testing.assert_allclose(var_after, var_before, rtol=1e-12)
+    else:  # the upstream fill-with-mean variant shrinks the unobserved variance by (1 - w)
+        w = 1.0 / m.sp_[0]
+        np.testing.assert_allclose(var_after, (1 - w) * var_before, rtol=1e-10)
+
+
+def test_new_component_fills_missing_with_conditional_mean() -> None:
+    m = IGMN(2, 1.0, beta=0.5, max_components=None, mean_ini=[0.0, 7.0])
+    m.learn([0.0, np.nan])
+    np.testing.assert_allclose(m.means_[0], [0.0, 7.0])  # empty model: mean_ini
+    m.learn([5.0, np.nan])  # novel: conditional mean of x1 given x0 = 5 from component 0
+    assert m.n_components_ == 2
+    np.testing.assert_allclose(m.means_[1, 1], 7.0)  # independent dims: conditional mean is mu_1
+
+
+# ---------------------------------------------------------------------------
+# 2. Statistical recovery
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("rule", ["igmn", "exact"])
+def test_single_gaussian_stream_recovers_mean_and_covariance(rule: str) -> None:
+    rng = np.random.default_rng(11)
+    L = rng.normal(size=(4, 4))
+    C = L @ L.T + np.eye(4)
+    mu = np.array([3.0, -2.0, 0.5, 10.0])
+    X = rng.multivariate_normal(mu, C, size=5000)
+    m = IGMN(4, 2.0 * np.sqrt(np.diag(C)), beta=1e-6, covariance_update=rule).partial_fit(X)
+    assert m.n_components_ == 1
+    est_cov = np.linalg.inv(m.precisions_[0])
+    # The mean recursion with w = 1/sp is the running sample mean.
+    np.testing.assert_allclose(m.means_[0], X.mean(axis=0), rtol=1e-10)
+    assert np.all(np.abs(m.means_[0] - mu) <= 4 * np.sqrt(np.diag(C) / 5000))  # 4 standard errors
+    np.testing.assert_allclose(est_cov, np.cov(X.T, bias=True), atol=0.01 * np.abs(C).max())
+    np.testing.assert_allclose(est_cov, C, atol=0.06 * np.abs(C).max())
+
+
+@pytest.mark.parametrize(("rule", "sigma"), [("igmn", 3.0), ("exact", 1.0), ("exact", 2.0)])
+def test_three_separated_gaussians_give_three_components(rule: str, sigma: float) -> None:
+    rng = np.random.default_rng(0)
+    centres = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 10.0]])
+    X = np.concatenate([rng.normal(size=(2000, 3)) + c for c in centres])
+    rng.shuffle(X)
+    m = IGMN(3, sigma, beta=1e-5, covariance_update=rule).partial_fit(X)
+    assert m.n_components_ == 3
+    order = [int(np.argmin(np.linalg.norm(m.means_ - c, axis=1))) for c in centres]
+    assert sorted(order) == [0, 1, 2]
+    np.testing.assert_allclose(m.means_[order], centres, atol=0.1)
+    np.testing.assert_allclose(m.priors_[order], [1 / 3] * 3, atol=0.01)
+
+
+# ---------------------------------------------------------------------------
+# 3. Properties: positive definite and finite, whatever the stream
+# ---------------------------------------------------------------------------
+@st.composite
+def _streams(draw: st.DrawFn) -> tuple[dict, np.ndarray]:
+    scale = 10.0 ** draw(st.integers(-6, 6))
+    dim = draw(st.integers(1, 5))
+    n = draw(st.integers(2, 300))
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    kind = draw(st.sampled_from(["gauss", "constant-dim", "repeated", "outliers", "clusters"]))
+    X = rng.normal(size=(n, dim)) * scale
+    if kind == "constant-dim":
+        X[:, draw(st.integers(0, dim - 1))] = 3.0 * scale
+    elif kind == "repeated":
+        X[:] = X[0]
+    elif kind == "outliers":
+        X[rng.random(n) < 0.05] *= 1e4
+    elif kind == "clusters":
+        X += rng.integers(-3, 4, size=(n, 1)) * 20.0 * scale
+    if draw(st.booleans()) and dim > 1:
+        X[rng.random((n, dim)) < 0.2] = np.nan
+        X[np.isnan(X).all(axis=1), 0] = scale
+    sigma_scale = scale * 10.0 ** draw(st.integers(-2, 2))
+    options = {
+        "sigma_ini": sigma_scale,
+        "beta": draw(st.sampled_from([1e-6, 0.01, 0.1, 0.5, 1.0])),
+        "covariance_update": draw(st.sampled_from(["igmn", "exact"])),
+        "missing_covariance": draw(st.sampled_from(["keep", "mean"])),
+        "max_components": draw(st.sampled_from([None, 1, 5])),
+    }
+    if dim > 1 and draw(st.booleans()):
+        options["alpha_dims"] = [dim - 1]
+        options["alpha"] = draw(st.sampled_from([0.0, 0.05, 0.5, 0.99]))
+    return {"dim": dim, **options}, X
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_streams())
+def test_precisions_stay_spd_and_finite(case: tuple[dict, np.ndarray]) -> None:
+    options, X = case
+    m = IGMN(**options)
+    worst_cond = 1.0
+    for x in X:
+        m.learn(x)
+        worst_cond = max(worst_cond, float(np.linalg.cond(m.precisions_).max()))
+    _assert_spd(m.precisions_)
+    assert np.all(np.isfinite(m.means_)) and np.all(np.isfinite(m.log_det_covariances_))
+    # The tracked log-determinant stays consistent with the precision it belongs to, up to the
+    # rounding a rank-one recursion carries through its worst-conditioned step (~ cond * eps each).
+    tol = 1e-6 + 1e-14 * worst_cond * len(X)
+    assert np.all(np.abs(-np.linalg.slogdet(m.precisions_)[1] - m.log_det_covariances_) <= tol)
+    x_in = np.nan_to_num(X[-3:, :1], nan=0.0)
+    if options["dim"] > 1:
+        mean, cov = m.recall(x_in, return_cov=True)
+        assert np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
+
+
+@pytest.mark.parametrize("rule", ["igmn", "exact"])
+def test_hundred_thousand_updates_stay_spd(rule: str) -> None:
+    """1e5 updates mixing repeated points, a constant dim, tiny scales and a fixed rate that collapses variance."""
+    rng = np.random.default_rng(0)
+    n = 100_000
+    X = rng.normal(size=(n, 4)) * 1e-6
+    X[:, 1] = 2e-6  # constant dimension
+    X[50_000:] = X[50_000]  # then the same point 50,000 times
+    m = IGMN(4, 1e-6, beta=0.01, alpha_dims=[3], alpha=0.5, covariance_update=rule, max_components=8)
+    m.partial_fit(X)
+    _assert_spd(m.precisions_)
+    assert np.all(np.isfinite(m.log_det_covariances_))
+    # The variance floor is what holds the collapsing dims: precision bounded by 1/(floor * sigma^2).
+    assert np.einsum("kii->ki", m.precisions_).max() <= 1.0 / (1e-10 * 1e-12) * (1 + 1e-9)
+
+
+# ---------------------------------------------------------------------------
+# Caps, pruning, validation, pickling
+# ---------------------------------------------------------------------------
+def test_max_components_caps_memory() -> None:
+    X = np.arange(40.0).reshape(20, 2) * 100  # every point novel
+    assert IGMN(2, 1.0).partial_fit(X).n_components_ == 20
+    m = IGMN(2, 1.0, max_components=4).partial_fit(X)
+    assert m.n_components_ == 4 and m.n_created_ == 4
+
+
+def test_pruning_removes_old_weak_components() -> None:
+    rng = np.random.default_rng(0)
+    X = np.vstack([[50.0, 50.0], rng.normal(size=(200, 2))])  # one outlier, then a cluster
+    kept = IGMN(2, 1.0, beta=1e-4).partial_fit(X)
+    pruned = IGMN(2, 1.0, beta=1e-4, v_min=20, sp_min=2.0).partial_fit(X)
+    assert np.any(np.linalg.norm(kept.means_ - 50.0, axis=1) < 1e-9)
+    assert not np.any(np.linalg.norm(pruned.means_ - 50.0, axis=1) < 1e-9)
+    assert pruned.n_pruned_ >= 1 and pruned.n_components_ == kept.n_components_ - pruned.n_pruned_
+
+
+def _state(m: IGMN) -> bytes:
+    return pickle.dumps(m)
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        (np.zeros(DIM + 1), "shape"),
+        (np.zeros((2, DIM)), "shape"),
+        (np.r_[np.inf, np.zeros(DIM - 1)], "inf"),
+        (np.full(DIM, np.nan), "all NaN"),
+    ],
+)
+def test_bad_rows_raise_and_leave_model_unchanged(bad: np.ndarray, match: str) -> None:
+    m = IGMN(DIM, 1.0).partial_fit(_stream(seed=1, n=30))
+    before = _state(m)
+    with pytest.raises(ValueError, match=match):
+        m.learn(bad)
+    assert _state(m) == before
+
+
+def test_bad_batch_is_rejected_before_any_row_is_learned() -> None:
+    m = IGMN(DIM, 1.0).partial_fit(_stream(seed=1, n=30))
+    before = _state(m)
+    X = _stream(seed=2, n=10)
+    X[7, 2] = -np.inf
+    with pytest.raises(ValueError, match="inf in rows \\[7\\]"):
+        m.partial_fit(X)
+    assert _state(m) == before
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"beta": 0.0}, "beta"),
+        ({"beta": 1.5}, "beta"),
+        ({"sigma_ini": 0.0}, "sigma_ini"),
+        ({"sigma_ini": [1.0] * (DIM - 1)}, "sigma_ini"),
+        ({"sigma_ini": -1.0}, "sigma_ini"),
+        ({"alpha": 1.0, "alpha_dims": [5]}, "alpha"),
+        ({"alpha_dims": [DIM]}, "alpha_dims"),
+        ({"novelty_dims": [0, 0]}, "repeated"),
+        ({"covariance_update": "other"}, "covariance_update"),
+        ({"missing_covariance": "zero"}, "missing_covariance"),
+        ({"v_min": 5}, "sp_min"),
+        ({"max_components": 0}, "max_components"),
+    ],
+)
+def test_bad_parameters_raise(kwargs: dict, match: str) -> None:
+    params = {"dim": DIM, "sigma_ini": 1.0, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        IGMN(**params)
+
+
+def test_bad_mutated_hyperparameter_is_caught_at_learn() -> None:
+    m = IGMN(DIM, 1.0, alpha_dims=[5]).partial_fit(_stream(seed=1, n=10))
+    before = _state(m)
+    m.alpha = 1.2
+    with pytest.raises(ValueError, match="alpha"):
+        m.learn(np.zeros(DIM))
+    m.alpha = 0.1
+    m.beta = 0.0
+    with pytest.raises(ValueError, match="beta"):
+        m.learn(np.zeros(DIM))
+    m.beta = 0.1
+    assert _state(m) == before
+
+
+@pytest.mark.parametrize(
+    ("x_in", "n_inputs", "match"),
+    [(np.zeros(DIM), None, "n_inputs"), (np.zeros(3), 2, "expected n_inputs"), (np.array([np.nan, 0.0]), None, "NaN")],
+)
+def test_bad_recall_input(x_in: np.ndarray, n_inputs: int | None, match: str) -> None:
+    m = IGMN(DIM, 1.0).partial_fit(_stream(seed=1, n=10))
+    with pytest.raises(ValueError, match=match):
+        m.recall(x_in, n_inputs=n_inputs)
+
+
+def test_recall_of_empty_model_is_the_prior() -> None:
+    m = IGMN(3, [1.0, 2.0, 3.0], mean_ini=[0.0, 5.0, -1.0])
+    mean, cov = m.recall([0.3], return_cov=True)
+    np.testing.assert_allclose(mean, [5.0, -1.0])
+    np.testing.assert_allclose(cov, np.diag([4.0, 9.0]))
+
+
+def test_pickle_round_trip_is_exact_and_can_keep_learning() -> None:
+    X = _stream(seed=4)
+    m = IGMN(DIM, 1.5, beta=0.05, alpha_dims=[5], alpha=0.2).partial_fit(X[:250])
+    clone = pickle.loads(pickle.dumps(m))
+    np.testing.assert_array_equal(clone.recall(X[:5, :4]), m.recall(X[:5, :4]))
+    m.partial_fit(X[250:])
+    clone.partial_fit(X[250:])
+    np.testing.assert_array_equal(clone.precisions_, m.precisions_)
+
+
+def test_recall_cache_follows_every_update() -> None:
+    """Recall terms are cached between updates; a learn, a creation or a prune must refresh them."""
+    X = _stream(seed=6)
+    m = IGMN(DIM, 1.5, beta=0.05, v_min=30, sp_min=1.5)
+    m.partial_fit(X[:100])
+    changed = 0
+    for x in X[100:160]:
+        first = m.recall(X[:3, :4])
+        m.learn(x)
+        fresh = pickle.loads(pickle.dumps(m))  # pickling drops the cache
+        np.testing.assert_array_equal(m.recall(X[:3, :4]), fresh.recall(X[:3, :4]))
+        changed += not np.array_equal(first, fresh.recall(X[:3, :4]))
+    assert changed > 30  # most updates move the recalled values, so a stale cache would show
+    assert m.n_pruned_ > 0 and m.n_created_ > m.n_components_
