@@ -2,5 +2,24 @@
 
 from sb3_qigmn.igmn import IGMN
 
-__all__ = ["IGMN"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # The estimator is importable without torch / SB3 / gymnasium; the RL layer loads on first use.
+    if name == "QIGMN":
+        from sb3_qigmn.qigmn import QIGMN
+
+        return QIGMN
+    if name == "IGMNPolicy":
+        from sb3_qigmn.policies import IGMNPolicy
+
+        return IGMNPolicy
+    if name == "LIFOReplayBuffer":
+        from sb3_qigmn.buffers import LIFOReplayBuffer
+
+        return LIFOReplayBuffer
+    raise AttributeError(f"module 'sb3_qigmn' has no attribute {name!r}")
+
+
+__all__ = ["IGMN", "IGMNPolicy", "LIFOReplayBuffer", "QIGMN"]

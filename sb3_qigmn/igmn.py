@@ -107,14 +107,41 @@ def _matvec(mats: np.ndarray, vecs: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    mats : ndarray of shape (K, D, D)
-    vecs : ndarray of shape (K, D)
+    mats : ndarray of shape (K, M, N)
+    vecs : ndarray of shape (K, N)
 
     Returns
     -------
-    out : ndarray of shape (K, D), ``out[k] = mats[k] @ vecs[k]``.
+    out : ndarray of shape (K, M), ``out[k] = mats[k] @ vecs[k]``.
     """
     return np.matmul(mats, vecs[:, :, None])[:, :, 0]
+
+
+def _inv_and_log_det(mats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse and log-determinant of a batch of small SPD matrices.
+
+    Closed forms for 1x1 and 2x2 blocks (the Q block of a 2-action task, a
+    single missing entry): ``np.linalg`` costs more in call overhead than in
+    arithmetic at these sizes.
+
+    Parameters
+    ----------
+    mats : ndarray of shape (K, m, m)
+
+    Returns
+    -------
+    inv : ndarray of shape (K, m, m)
+    log_det : ndarray of shape (K,)
+    """
+    m = mats.shape[1]
+    if m == 1:
+        return 1.0 / mats, np.log(mats[:, 0, 0])
+    if m == 2:
+        a, b, d = mats[:, 0, 0], mats[:, 0, 1], mats[:, 1, 1]
+        det = a * d - b * b
+        inv = np.stack([d, -b, -b, a], axis=1).reshape(-1, 2, 2) / det[:, None, None]
+        return inv, np.log(det)
+    return np.linalg.inv(mats), np.linalg.slogdet(mats)[1]
 
 
 def _mahalanobis(diff: np.ndarray, precisions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -165,11 +192,11 @@ def _marginal_mahalanobis(
     drop = ~keep
     e = np.where(keep, diff, 0.0)
     lam_e = _matvec(precisions, e)  # = Lam[:, :, keep] @ e_keep
-    lam_dd = precisions[:, drop][:, :, drop]
+    lam_dd_inv, lam_dd_log_det = _inv_and_log_det(precisions[:, drop][:, :, drop])
     y = lam_e[:, drop]
-    z = np.linalg.solve(lam_dd, y[:, :, None])[:, :, 0]
+    z = _matvec(lam_dd_inv, y)
     d2 = (e * lam_e).sum(1) - (y * z).sum(1)
-    log_det_marginal = log_det + np.linalg.slogdet(lam_dd)[1]
+    log_det_marginal = log_det + lam_dd_log_det
     # Rounding in the Schur complement can give -1e-16 for a point at the mean.
     return np.maximum(d2, 0.0), log_det_marginal
 
@@ -262,6 +289,16 @@ def _update_precisions(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact precision / log-determinant update of ``C_new = S C S + a a^T - b b^T``.
 
+    Worked in the unscaled frame: with ``M = Lam``, ``a~ = S^-1 a``, ``b~ = S^-1 b``,
+    ``u = M a~``, ``v = M b~`` (one batched matmul for both)::
+
+        Lam_new = S^-1 (M - u u^T / (1 + q) + z z^T / (1 - r)) S^-1
+        q = a~.u,   z = v - u (u.b~) / (1 + q),   r = b~.v - (u.b~)^2 / (1 + q)
+
+    which is the Sherman-Morrison update by ``a`` followed by the downdate by
+    ``b`` of ``(S C S)^-1 = S^-1 Lam S^-1``; the log-determinant follows from
+    the determinant lemma (eq. 12).
+
     Parameters
     ----------
     precisions : ndarray of shape (K, D, D)
@@ -286,32 +323,33 @@ def _update_precisions(
     """
     keep = 1.0 - decay
     s = np.sqrt(keep)
-    # (S C S)^-1 = S^-1 Lam S^-1; log|S C S| = log|C| + sum log(1 - decay).
-    prec = precisions / (s[:, :, None] * s[:, None, :])
-    log_det = log_det + np.log(keep).sum(1)
-    if covariance_update == "igmn":
-        a = np.sqrt(rate) * (1.0 - rate) * diff  # sqrt(w) e*  (eq. 10)
-    else:
-        a = np.sqrt(rate * (1.0 - rate)) * diff
-    # Sherman-Morrison update with a a^T and the determinant lemma (eq. 12).
-    pa = _matvec(prec, a)
-    q = (a * pa).sum(1)
-    prec = prec - (pa[:, :, None] * pa[:, None, :]) / (1.0 + q)[:, None, None]
-    log_det = log_det + np.log1p(q)
-    clipped = np.zeros(len(q), dtype=bool)
-    if covariance_update == "igmn":
-        b = rate * diff  # dmu (eq. 8)
-        pb = _matvec(prec, b)
-        r = (b * pb).sum(1)
-        r_max = 1.0 - min_shrink
-        clipped = r > r_max
-        if clipped.any():
-            # PD rule: shorten b so the downdate factor 1 - r equals min_shrink.
-            pb = pb * np.where(clipped, np.sqrt(r_max / np.where(clipped, r, 1.0)), 1.0)[:, None]
-            r = np.minimum(r, r_max)
-        prec = prec + (pb[:, :, None] * pb[:, None, :]) / (1.0 - r)[:, None, None]
-        log_det = log_det + np.log1p(-r)
-    return prec, log_det, clipped
+    log_det = log_det + np.log(keep).sum(1)  # log|S C S| = log|C| + sum log(1 - decay)
+    if covariance_update == "exact":
+        a_t = np.sqrt(rate * (1.0 - rate)) * diff / s
+        u = _matvec(precisions, a_t)
+        q = (a_t * u).sum(1)
+        core = precisions - (u[:, :, None] * u[:, None, :]) / (1.0 + q)[:, None, None]
+        return core / (s[:, :, None] * s[:, None, :]), log_det + np.log1p(q), np.zeros(len(q), dtype=bool)
+    a_t = np.sqrt(rate) * (1.0 - rate) * diff / s  # S^-1 sqrt(w) e*  (eq. 10)
+    b_t = rate * diff / s  # S^-1 dmu  (eq. 8)
+    uv = np.matmul(precisions, np.stack([a_t, b_t], axis=2))  # (K, D, 2)
+    u, v = uv[:, :, 0], uv[:, :, 1]
+    q = (a_t * u).sum(1)
+    ub = (b_t * u).sum(1)
+    z = v - u * (ub / (1.0 + q))[:, None]
+    r = (b_t * v).sum(1) - ub * ub / (1.0 + q)
+    r_max = 1.0 - min_shrink
+    clipped = r > r_max
+    if clipped.any():
+        # PD rule: shorten b so the downdate factor 1 - r equals min_shrink.
+        z = z * np.sqrt(r_max / np.where(clipped, r, r_max)).clip(max=1.0)[:, None]
+        r = np.minimum(r, r_max)
+    core = (
+        precisions
+        - (u[:, :, None] * u[:, None, :]) / (1.0 + q)[:, None, None]
+        + (z[:, :, None] * z[:, None, :]) / (1.0 - r)[:, None, None]
+    )
+    return core / (s[:, :, None] * s[:, None, :]), log_det + np.log1p(q) + np.log1p(-r), clipped
 
 
 def _apply_variance_floor(
@@ -329,7 +367,7 @@ def _apply_variance_floor(
     -------
     precisions, log_det : rescaled copies (or the inputs when nothing exceeds).
     """
-    diag = np.einsum("kii->ki", precisions)
+    diag = np.diagonal(precisions, axis1=1, axis2=2)
     if not (diag > max_precision).any():
         return precisions, log_det
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
@@ -342,18 +380,17 @@ def _conditional_terms(
     means: np.ndarray,
     precisions: np.ndarray,
     log_det: np.ndarray,
-    in_idx: np.ndarray,
-    out_idx: np.ndarray,
+    n_in: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Per-component terms of the Gaussian conditional ``p(x_t | x_i)``, from ``Lam`` alone.
+    """Per-component terms of the Gaussian conditional ``p(x[n_in:] | x[:n_in])``, from ``Lam`` alone.
 
     Parameters
     ----------
     means : ndarray of shape (K, D)
     precisions : ndarray of shape (K, D, D)
     log_det : ndarray of shape (K,)
-    in_idx : ndarray of int, shape (I,)
-    out_idx : ndarray of int, shape (T,)
+    n_in : int
+        The inputs are the first ``n_in`` = I dims, the targets the other T.
 
     Returns
     -------
@@ -368,14 +405,11 @@ def _conditional_terms(
     cond_cov : ndarray of shape (K, T, T)
         ``Cov(x_t | x_i) = Lam_tt^-1``.
     """
-    lam_tt = precisions[:, out_idx][:, :, out_idx]
-    lam_ti = precisions[:, out_idx][:, :, in_idx]
-    lam_ii = precisions[:, in_idx][:, :, in_idx]
-    cond_cov = np.linalg.inv(lam_tt)
+    lam_ti = precisions[:, n_in:, :n_in]
+    cond_cov, lam_tt_log_det = _inv_and_log_det(precisions[:, n_in:, n_in:])
     regression = np.matmul(cond_cov, lam_ti)
-    prec_i = lam_ii - np.matmul(np.swapaxes(lam_ti, 1, 2), regression)
-    log_det_i = log_det + np.linalg.slogdet(lam_tt)[1]
-    return means[:, in_idx], means[:, out_idx], prec_i, log_det_i, regression, cond_cov
+    prec_i = precisions[:, :n_in, :n_in] - np.matmul(np.swapaxes(lam_ti, 1, 2), regression)
+    return means[:, :n_in], means[:, n_in:], prec_i, log_det + lam_tt_log_det, regression, cond_cov
 
 
 def _conditional(
@@ -414,6 +448,49 @@ def _conditional(
     second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
     cov = second - mean[:, :, None] * mean[:, None, :]
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
+
+
+def _marginal_from_terms(
+    x: np.ndarray, missing: np.ndarray, terms: tuple[np.ndarray, ...], n_in: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Marginal over the observed entries of ``x`` from conditional terms of a prefix split.
+
+    When every missing entry lies after the first ``n_in`` dims, the observed
+    marginal factorises as ``p(x_in) p(x_t,obs | x_in)``: its Mahalanobis
+    distance is ``d2_in + d2_{t|in}`` and ``log|C_oo| = log|C_in| + log|Cov(x_t,obs | x_in)|``.
+    This reuses the terms a preceding ``recall`` already computed (Q-learning
+    recalls Q(s') and then learns [s, target, NaN..] on the same model).
+
+    Parameters
+    ----------
+    x : ndarray of shape (D,)
+    missing : ndarray of bool, shape (D,), all False in ``[:n_in]``
+    terms : output of :func:`_conditional_terms` for inputs ``[:n_in]``
+    n_in : int
+
+    Returns
+    -------
+    d2 : ndarray of shape (K,)
+        Over all observed entries.
+    log_det : ndarray of shape (K,)
+        ``log|C_oo|`` of the observed marginal.
+    d2_in : ndarray of shape (K,)
+        Over the first ``n_in`` entries only.
+    """
+    mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
+    diff_i = x[:n_in] - mu_i  # (K, I)
+    d2_in = np.maximum((_matvec(prec_i, diff_i) * diff_i).sum(1), 0.0)
+    seen = ~missing[n_in:]  # observed targets
+    n_seen = int(seen.sum())
+    if n_seen == 0:
+        return d2_in, log_det_i, d2_in
+    resid = (x[n_in:] - (mu_t - _matvec(regression, diff_i)))[:, seen]  # (K, n_seen)
+    if n_seen == 1:  # the Q-learning case: one target entry
+        var = cond_cov[:, int(np.argmax(seen)), int(np.argmax(seen))]
+        return d2_in + resid[:, 0] * resid[:, 0] / var, log_det_i + np.log(var), d2_in
+    sub_inv, sub_log_det = _inv_and_log_det(cond_cov[:, seen][:, :, seen])
+    d2 = d2_in + np.maximum((_matvec(sub_inv, resid) * resid).sum(1), 0.0)
+    return d2, log_det_i + sub_log_det, d2_in
 
 
 def _as_index_mask(dims: Sequence[int] | np.ndarray | None, dim: int, name: str) -> np.ndarray | None:
@@ -628,21 +705,28 @@ class IGMN:
         return self.sp_ / np.sum(self.sp_) if len(self.sp_) else self.sp_.copy()
 
     # ---------------------------------------------------------------- learning
-    def learn(self, x: np.ndarray | Sequence[float]) -> IGMN:
+    def learn(self, x: np.ndarray | Sequence[float], check_input: bool = True) -> IGMN:
         """Learn one vector (Algorithm 1, one iteration).
 
         Parameters
         ----------
         x : array-like of shape (dim,)
             May hold NaN for missing entries; no inf, not all NaN.
+        check_input : bool, default=True
+            Validate ``x`` and the hyperparameters.  Pass False only with a
+            float64 array of shape (dim,) already known to be valid (a hot loop
+            that validated its data once, as QIGMN does).
 
         Returns
         -------
         self
         """
-        self._check_beta(self.beta)
-        self._check_alpha(self.alpha)
-        self._learn_row(*self._check_row(x))
+        if check_input:
+            self._check_beta(self.beta)
+            self._check_alpha(self.alpha)
+            self._learn_row(*self._check_row(x))
+        else:
+            self._learn_row(x, np.isnan(x))  # type: ignore[arg-type]
         return self
 
     def partial_fit(self, X: np.ndarray | Sequence[Sequence[float]]) -> IGMN:
@@ -709,20 +793,41 @@ class IGMN:
         observed = ~missing
         diff = np.where(observed, x, 0.0) - self.means_
         diff[:, missing] = 0.0  # an unobserved entry has no error
-        d2, log_det_o = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)
-        nov_keep = observed if self._novelty_mask is None else self._novelty_mask & observed
-        df = int(nov_keep.sum())
-        if df == 0:
-            d2_nov = np.zeros_like(d2)  # no observed novelty dim: nothing to be novel in
-        elif self._novelty_mask is None:
-            d2_nov = d2
+        n_obs = int(observed.sum())
+        n_in = self._prefix_split(missing)
+        nov = self._novelty_mask
+        if n_in is not None and (nov is None or (nov[:n_in].all() and not nov[n_in:].any())):
+            # Fast route: missing entries all in the target block of a prefix split.
+            d2, log_det_o, d2_in = _marginal_from_terms(x, missing, self._recall_terms(n_in), n_in)
+            d2_nov, df = (d2, n_obs) if nov is None else (d2_in, n_in)
         else:
-            d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, nov_keep)[0]
+            d2, log_det_o = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)
+            nov_keep = observed if nov is None else nov & observed
+            df = int(nov_keep.sum())
+            if df == 0:
+                d2_nov = np.zeros_like(d2)  # no observed novelty dim: nothing to be novel in
+            elif nov is None:
+                d2_nov = d2
+            else:
+                d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, nov_keep)[0]
         if self._is_novel(d2_nov, df):
             self._create(x, missing)
             return
-        self._update_general(diff, self._posteriors(d2, log_det_o, int(observed.sum())), missing)
+        self._update_general(diff, self._posteriors(d2, log_det_o, n_obs), missing)
         self._prune()
+
+    def _prefix_split(self, missing: np.ndarray) -> int | None:
+        """An ``n_in`` with no missing entry in ``[:n_in]``, preferring the one recall last used.
+
+        Returns None when the first entry is missing (no prefix to condition on).
+        """
+        first_missing = int(np.argmax(missing))
+        if first_missing == 0:
+            return None
+        cached = self._recall_cache
+        if cached is not None and cached[0] <= first_missing:
+            return int(cached[0])
+        return first_missing
 
     def _is_novel(self, d2: np.ndarray, df: int) -> bool:
         """Algorithm 1's test: no component closer than ``chi2_{df, 1-beta}``, and room to create."""
@@ -783,7 +888,7 @@ class IGMN:
         self.sp_ = sp
         self.v_ = self.v_ + 1.0  # eq. 4
         self.n_updates_ += 1
-        self.n_pd_clipped_ += int(clipped.sum())
+        self.n_pd_clipped_ += int(np.count_nonzero(clipped))
 
     def _create(self, x: np.ndarray, missing: np.ndarray | None) -> None:
         """Add a component at ``x`` with covariance ``diag(sigma_ini**2)`` (Algorithm 3)."""
@@ -792,9 +897,13 @@ class IGMN:
             if self.n_components_ == 0:
                 mean[missing] = self._mean_ini[missing]
             else:
-                in_idx, out_idx = np.flatnonzero(~missing), np.flatnonzero(missing)
-                terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, in_idx, out_idx)
-                mean[missing] = _conditional(x[None, in_idx], terms, self.sp_, False)[0][0]
+                # Permute so the observed entries come first, then condition on that prefix.
+                order = np.concatenate([np.flatnonzero(~missing), np.flatnonzero(missing)])
+                n_obs = int((~missing).sum())
+                terms = _conditional_terms(
+                    self.means_[:, order], self.precisions_[:, order][:, :, order], self.log_det_covariances_, n_obs
+                )
+                mean[missing] = _conditional(x[None, order[:n_obs]], terms, self.sp_, False)[0][0]
         self.means_ = np.concatenate([self.means_, mean[None]])
         self.precisions_ = np.concatenate([self.precisions_, self._prec_ini[None]])
         self.log_det_covariances_ = np.append(self.log_det_covariances_, self._log_det_ini)
@@ -822,6 +931,7 @@ class IGMN:
         x_in: np.ndarray | Sequence[float],
         n_inputs: int | None = None,
         return_cov: bool = False,
+        check_input: bool = True,
     ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Conditional mean of the last ``dim - n_inputs`` entries given the first ``n_inputs``.
 
@@ -832,6 +942,9 @@ class IGMN:
             Defaults to ``x_in.shape[-1]``.
         return_cov : bool, default=False
             Also return the mixture's conditional covariance.
+        check_input : bool, default=True
+            Validate ``x_in``; pass False only with a finite float64 array of
+            the right shape (and ``n_inputs`` given).
 
         Returns
         -------
@@ -839,18 +952,12 @@ class IGMN:
         cov : ndarray of shape (n_targets, n_targets) or (n_samples, n_targets, n_targets)
             Only when ``return_cov``.
         """
-        X = np.asarray(x_in, dtype=float)
+        X = np.asarray(x_in, dtype=float) if check_input else x_in
         single = X.ndim == 1
-        if X.ndim not in (1, 2):
-            raise ValueError(f"x_in must have shape (n_inputs,) or (n_samples, n_inputs), got shape {X.shape}")
         X = X.reshape(1, -1) if single else X
         n_in = X.shape[1] if n_inputs is None else n_inputs
-        if not isinstance(n_in, (int, np.integer)) or not 0 < n_in < self.dim:
-            raise ValueError(f"n_inputs must be an integer in [1, {self.dim - 1}], got {n_in!r}")
-        if X.shape[1] != n_in:
-            raise ValueError(f"x_in has {X.shape[1]} inputs per row, expected n_inputs={n_in}")
-        if not np.all(np.isfinite(X)):
-            raise ValueError("x_in contains NaN or inf")
+        if check_input:
+            self._check_recall_input(X, n_in)
         if self.n_components_ == 0:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
@@ -921,6 +1028,16 @@ class IGMN:
         top = log_joint.max(axis=1)
         return top + np.log(np.exp(log_joint - top[:, None]).sum(axis=1))
 
+    def _check_recall_input(self, X: np.ndarray, n_in: object) -> None:
+        if X.ndim != 2:
+            raise ValueError(f"x_in must have shape (n_inputs,) or (n_samples, n_inputs), got {X.ndim}-D input")
+        if not isinstance(n_in, (int, np.integer)) or not 0 < n_in < self.dim:
+            raise ValueError(f"n_inputs must be an integer in [1, {self.dim - 1}], got {n_in!r}")
+        if X.shape[1] != n_in:
+            raise ValueError(f"x_in has {X.shape[1]} inputs per row, expected n_inputs={n_in}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("x_in contains NaN or inf")
+
     def _recall_terms(self, n_in: int) -> tuple[np.ndarray, ...]:
         """Conditional terms for inputs ``[:n_in]``, cached until the parameters change.
 
@@ -932,9 +1049,7 @@ class IGMN:
         cached = self._recall_cache
         if cached is not None and cached[0] == n_in and all(a is b for a, b in zip(cached[1:4], key[1:])):
             return cached[4]
-        terms = _conditional_terms(
-            self.means_, self.precisions_, self.log_det_covariances_, np.arange(n_in), np.arange(n_in, self.dim)
-        )
+        terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, n_in)
         self._recall_cache = (*key, terms)
         return terms
 

@@ -291,15 +291,20 @@ def _streams(draw: st.DrawFn) -> tuple[dict, np.ndarray]:
 def test_precisions_stay_spd_and_finite(case: tuple[dict, np.ndarray]) -> None:
     options, X = case
     m = IGMN(**options)
-    worst_cond = 1.0
+    worst = 1.0  # worst sensitivity of a step: lambda_max(before) / lambda_min(after), over components
     for x in X:
+        before = m.precisions_
         m.learn(x)
-        worst_cond = max(worst_cond, float(np.linalg.cond(m.precisions_).max()))
+        k = len(before)  # no pruning here: old components keep their index
+        if k:
+            growth = np.linalg.eigvalsh(before).max(1) / np.linalg.eigvalsh(m.precisions_[:k]).min(1)
+            worst = max(worst, float(growth.max()), float(np.linalg.cond(m.precisions_).max()))
     _assert_spd(m.precisions_)
     assert np.all(np.isfinite(m.means_)) and np.all(np.isfinite(m.log_det_covariances_))
     # The tracked log-determinant stays consistent with the precision it belongs to, up to the
-    # rounding a rank-one recursion carries through its worst-conditioned step (~ cond * eps each).
-    tol = 1e-6 + 1e-14 * worst_cond * len(X)
+    # rounding a rank-one step carries: ~ eps * lambda_max(before) / lambda_min(after) per update
+    # (an outlier absorbed into a capped component shrinks the precision by 1 + w d2 in one step).
+    tol = 1e-6 + 1e-14 * worst * len(X)
     assert np.all(np.abs(-np.linalg.slogdet(m.precisions_)[1] - m.log_det_covariances_) <= tol)
     x_in = np.nan_to_num(X[-3:, :1], nan=0.0)
     if options["dim"] > 1:

@@ -1,0 +1,426 @@
+"""Q-IGMN: Q-learning with an Incremental Gaussian Mixture Network as function approximator.
+
+Paper: Pinto, "Fast Reinforcement Learning with Incremental Gaussian Mixture
+Models" (``shared/paper``), Algorithm 4 and section 5.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from typing import Any, ClassVar, Literal, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
+from sb3_qigmn.igmn import IGMN
+from sb3_qigmn.policies import IGMNPolicy, check_spaces
+
+__all__ = ["QIGMN"]
+
+SelfQIGMN = TypeVar("SelfQIGMN", bound="QIGMN")
+
+# A bound at or beyond this magnitude is treated as "unbounded" (some envs use
+# float32 max instead of inf).
+_UNBOUNDED = 1e30
+
+
+def _resolve_policy_and_env(
+    policy: str | type[BasePolicy] | GymEnv, env: GymEnv | str | None, aliases: dict[str, type[BasePolicy]]
+) -> tuple[str | type[BasePolicy], GymEnv | str | None]:
+    """Accept ``QIGMN(env)``, ``QIGMN("IGMNPolicy", env)`` and ``QIGMN(env=..., policy=...)``.
+
+    A first argument that is an environment, or a string that is not a policy
+    alias, is the environment (with the default policy).  A policy *class*
+    (as ``load()`` passes) is always a policy, and ``env=None`` is allowed.
+    """
+    if isinstance(policy, (gym.Env, VecEnv)):
+        if env is not None:
+            raise TypeError("QIGMN got an environment as `policy` and another as `env`")
+        return "IGMNPolicy", policy
+    if isinstance(policy, str) and policy not in aliases:
+        if env is not None:
+            raise ValueError(f"Policy {policy!r} unknown: QIGMN's policy is 'IGMNPolicy'")
+        return "IGMNPolicy", policy
+    return policy, env
+
+
+class QIGMN(OffPolicyAlgorithm):
+    """Q-IGMN: Q-learning on a joint IGMN of [state, Q_1..Q_|A|].
+
+    Acting: Q-values are recalled from the state (Gaussian-mixture regression),
+    epsilon-greedy.  Learning: transitions are pushed on a per-env stack; when
+    the stack is full or the episode ends it is popped newest-first and each
+    transition is learned exactly once, as the vector
+    ``[s, NaN.., r + gamma max_a' Q(s', a'), NaN..]`` with the target in the
+    slot of the *taken* action (the paper's pseudo-code uses the next greedy
+    action's slot; this is standard Q-learning).  No bootstrap on termination,
+    bootstrap on time-limit truncation.
+
+    :param policy: ``"IGMNPolicy"`` (the default), or the environment itself:
+        ``QIGMN("CartPole-v1")``.
+    :param env: the environment (gymnasium env, VecEnv or registered id);
+        ``None`` only for loading.
+    :param learning_rate: the paper's alpha: rate ``w = p(j|x) * alpha`` of the
+        Q dimensions, in [0, 1); a float or a schedule of the progress
+        remaining (1 -> 0), like every SB3 learning rate.
+    :param buffer_size: depth of each env's stack (the paper: the episode length).
+    :param gamma: discount factor.
+    :param exploration_fraction: fraction of training over which epsilon
+        goes linearly from ``exploration_initial_eps`` to ``exploration_final_eps``.
+    :param exploration_initial_eps: initial probability of a random action.
+    :param exploration_final_eps: final probability of a random action.
+    :param beta: IGMN novelty level in (0, 1]: a component is created when the
+        point lies outside the ``1 - beta`` chi-squared region of every component.
+    :param delta: initial std of a component along each observation dim, as a
+        fraction of that dim's range (``sigma_ini_i = delta * range_i``).
+    :param obs_range: per-dim ranges to use instead of the observation space's
+        ``high - low``.
+    :param unbounded_range: range used for dims whose bounds are infinite
+        (|bound| >= 1e30) when ``obs_range`` is not given.
+    :param q_init: initial Q-value: the Q entries of the empty model and of a
+        first component; > 0 is optimistic.
+    :param q_std_ini: initial std of a component along each Q dim.
+    :param separate_q_rate: use ``learning_rate`` for the Q dims (paper's
+        mountain-car variant); if False every dim uses the IGMN rate p/sp.
+    :param novelty: ``"all"`` observed dims (paper) or ``"state"`` dims only
+        enter the component-creation test.
+    :param max_components: cap on the number of components (None: no cap).
+    :param v_min: pruning age (with ``sp_min``); None disables pruning (paper: no pruning in RL).
+    :param sp_min: pruning posterior-sum threshold.
+    :param freeze_threshold: paper's early-stopping trick: once the mean of the
+        last ``freeze_window`` training returns reaches it, exploration stops
+        and the IGMN is no longer updated (alpha and creation at 0). None: off.
+    :param freeze_window: number of training episodes in that mean.
+    :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
+    :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options
+        (``covariance_update``, ``min_shrink``, ``missing_covariance``, ``variance_floor``).
+    :param stats_window_size: window of the rollout/* logging means.
+    :param tensorboard_log: the log location for tensorboard (if None, no logging).
+    :param policy_kwargs: extra arguments for the policy (it takes none of its own).
+    :param verbose: 0 silent, 1 info, 2 debug.
+    :param seed: seed of the pseudo-random generators (two runs with the same seed are identical).
+    :param device: torch device; the policy has no torch parameters, so "cpu".
+    :param _init_setup_model: whether to build the model at construction.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"IGMNPolicy": IGMNPolicy}
+    policy: IGMNPolicy
+    replay_buffer: LIFOReplayBuffer
+    exploration_schedule: Schedule
+
+    def __init__(
+        self,
+        policy: str | type[IGMNPolicy] | GymEnv = "IGMNPolicy",
+        env: GymEnv | str | None = None,
+        learning_rate: float | Schedule = 0.1,
+        buffer_size: int = 500,
+        gamma: float = 0.99,
+        exploration_fraction: float = 0.1,
+        exploration_initial_eps: float = 0.3,
+        exploration_final_eps: float = 0.0,
+        beta: float = 0.1,
+        delta: float = 0.5,
+        obs_range: Sequence[float] | None = None,
+        unbounded_range: float = 2.0,
+        q_init: float = 0.0,
+        q_std_ini: float = 10.0,
+        separate_q_rate: bool = True,
+        novelty: Literal["all", "state"] = "all",
+        max_components: int | None = None,
+        v_min: float | None = None,
+        sp_min: float | None = None,
+        freeze_threshold: float | None = None,
+        freeze_window: int = 100,
+        replay_order: ReplayOrder = "lifo",
+        igmn_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        _init_setup_model: bool = True,
+    ) -> None:
+        policy, env = _resolve_policy_and_env(policy, env, self.policy_aliases)
+        self._check_hyperparameters(locals())
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=0,  # the stack is learned as soon as it is ready
+            batch_size=1,  # unused: every transition is learned once
+            tau=1.0,
+            gamma=gamma,
+            train_freq=(1, "step"),  # check the stacks after every env step
+            gradient_steps=1,
+            action_noise=None,
+            replay_buffer_class=LIFOReplayBuffer,
+            replay_buffer_kwargs={"order": replay_order},
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=None,  # checked below, with a TypeError that names the space
+            support_multi_env=True,
+        )
+        if self.env is not None:
+            try:
+                check_spaces(self.observation_space, self.action_space)
+            except TypeError:
+                self.env.close()
+                raise
+        self.exploration_fraction = exploration_fraction
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.beta = beta
+        self.delta = delta
+        self.obs_range = obs_range
+        self.unbounded_range = unbounded_range
+        self.q_init = q_init
+        self.q_std_ini = q_std_ini
+        self.separate_q_rate = separate_q_rate
+        self.novelty = novelty
+        self.max_components = max_components
+        self.v_min = v_min
+        self.sp_min = sp_min
+        self.freeze_threshold = freeze_threshold
+        self.freeze_window = freeze_window
+        self.replay_order = replay_order
+        self.igmn_kwargs = dict(igmn_kwargs or {})
+        self.exploration_rate = 0.0
+        self.frozen_ = False
+        self.igmn: IGMN | None = None
+        self._train_returns: deque[float] = deque(maxlen=freeze_window)
+        self._last_td_error = float("nan")
+        if _init_setup_model:
+            self._setup_model()
+
+    @staticmethod
+    def _check_hyperparameters(params: dict[str, Any]) -> None:
+        """ValueError naming the first bad hyperparameter (before any env is built)."""
+        checks = {
+            "gamma": 0.0 <= params["gamma"] <= 1.0,
+            "exploration_fraction": 0.0 <= params["exploration_fraction"] <= 1.0,
+            "exploration_initial_eps": 0.0 <= params["exploration_initial_eps"] <= 1.0,
+            "exploration_final_eps": 0.0 <= params["exploration_final_eps"] <= 1.0,
+            "beta": 0.0 < params["beta"] <= 1.0,
+            "delta": params["delta"] > 0.0 and np.isfinite(params["delta"]),
+            "unbounded_range": params["unbounded_range"] > 0.0 and np.isfinite(params["unbounded_range"]),
+            "q_std_ini": params["q_std_ini"] > 0.0 and np.isfinite(params["q_std_ini"]),
+            "q_init": bool(np.isfinite(params["q_init"])),
+            "buffer_size": isinstance(params["buffer_size"], (int, np.integer)) and params["buffer_size"] >= 1,
+            "freeze_window": isinstance(params["freeze_window"], (int, np.integer)) and params["freeze_window"] >= 1,
+            "novelty": params["novelty"] in ("all", "state"),
+            "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
+        }
+        lr = params["learning_rate"]
+        if not callable(lr):
+            checks["learning_rate"] = 0.0 <= lr < 1.0
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(f"invalid QIGMN hyperparameter {name}={params[name]!r}")
+
+    # ------------------------------------------------------------------ setup
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if self.igmn is None:  # load() restores the estimator before calling this: keep it
+            self.igmn = self._build_estimator()
+        self.policy.set_estimator(self.igmn)
+        self.replay_buffer.seed(self.seed)
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+
+    def _observation_ranges(self) -> np.ndarray:
+        """Per-dim range of the state: ``obs_range``, else ``high - low``, else ``unbounded_range``."""
+        assert isinstance(self.observation_space, spaces.Box)
+        state_dim = int(np.prod(self.observation_space.shape))
+        if self.obs_range is not None:
+            ranges = np.asarray(self.obs_range, dtype=np.float64).reshape(-1)
+            if ranges.shape != (state_dim,) or not np.all(np.isfinite(ranges) & (ranges > 0)):
+                raise ValueError(f"obs_range must be {state_dim} positive finite numbers, got {self.obs_range!r}")
+            return ranges
+        low = self.observation_space.low.astype(np.float64).reshape(-1)
+        high = self.observation_space.high.astype(np.float64).reshape(-1)
+        bounded = np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED)
+        return np.where(bounded & (high > low), high - low, self.unbounded_range)
+
+    def _build_estimator(self) -> IGMN:
+        """The joint IGMN over x = [state (S), Q (A)]."""
+        state_dim, n_actions = self.policy.state_dim, self.policy.n_actions
+        sigma_ini = np.concatenate([self.delta * self._observation_ranges(), np.full(n_actions, self.q_std_ini)])
+        q_dims = np.arange(state_dim, state_dim + n_actions)
+        return IGMN(
+            state_dim + n_actions,
+            sigma_ini,
+            self.beta,
+            novelty_dims=np.arange(state_dim) if self.novelty == "state" else None,
+            alpha_dims=q_dims if self.separate_q_rate else None,
+            alpha=float(self.lr_schedule(1.0)) if self.separate_q_rate else 0.1,
+            mean_ini=np.concatenate([np.zeros(state_dim), np.full(n_actions, self.q_init)]),
+            max_components=self.max_components,
+            v_min=self.v_min,
+            sp_min=self.sp_min,
+            **self.igmn_kwargs,
+        )
+
+    # ----------------------------------------------------------------- acting
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy action (``deterministic=True``) or epsilon-greedy, one coin per env."""
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if deterministic or self.exploration_rate <= 0.0:
+            return actions, state
+        flat = np.atleast_1d(actions).copy()
+        explore = np.random.rand(len(flat)) < self.exploration_rate
+        if explore.any():
+            flat[explore] = np.random.randint(self.policy.n_actions, size=int(explore.sum()))
+        return (flat if np.ndim(actions) else flat[0]), state
+
+    def _on_step(self) -> None:
+        """Update epsilon from its schedule (0 once frozen), as DQN does."""
+        self.exploration_rate = 0.0 if self.frozen_ else self.exploration_schedule(self._current_progress_remaining)
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+    # ------------------------------------------------------ storing, checking
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        result = super()._setup_learn(*args, **kwargs)
+        if self._last_obs is not None and not np.all(np.isfinite(self._last_obs)):
+            raise ValueError("env.reset() returned a non-finite observation (NaN or inf)")
+        return result
+
+    def _store_transition(
+        self,
+        replay_buffer: LIFOReplayBuffer,  # type: ignore[override]
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray,  # type: ignore[override]
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """Refuse non-finite data before it reaches the stack, naming the step and env."""
+        for i in range(len(dones)):
+            obs_i = infos[i].get("terminal_observation") if dones[i] else None
+            obs_i = new_obs[i] if obs_i is None else obs_i
+            if not (np.all(np.isfinite(obs_i)) and np.isfinite(reward[i])):
+                what = "reward" if np.all(np.isfinite(obs_i)) else "observation"
+                raise ValueError(
+                    f"env {i} returned a non-finite {what} (NaN or inf) at step {self.num_timesteps}: "
+                    f"observation={np.asarray(obs_i).tolist()}, reward={float(reward[i])}. The transition was "
+                    "not stored; the model is unchanged (wrap the env in VecCheckNan to find the cause)."
+                )
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        """Keep the training returns of the freeze rule (paper: early stopping at a reward threshold)."""
+        super()._update_info_buffer(infos, dones)
+        for info in infos:
+            episode = info.get("episode")
+            if episode is not None:
+                self._train_returns.append(float(episode["r"]))
+        if (
+            self.freeze_threshold is not None
+            and not self.frozen_
+            and len(self._train_returns) == self.freeze_window
+            and np.mean(self._train_returns) >= self.freeze_threshold
+        ):
+            self.frozen_ = True
+            self.exploration_rate = 0.0
+            if self.verbose >= 1:
+                print(f"QIGMN: frozen at step {self.num_timesteps} (mean return {np.mean(self._train_returns):.1f})")
+
+    # --------------------------------------------------------------- learning
+    def train(self, gradient_steps: int, batch_size: int) -> None:
+        """Learn every stack that is ready (full, or its episode ended), once, then empty it."""
+        for env_idx in self.replay_buffer.ready_envs():
+            stack = self.replay_buffer.pop(int(env_idx))
+            if not self.frozen_:
+                self._learn_stack(stack)
+        self.logger.record("train/frozen", int(self.frozen_))
+
+    def _learn_stack(self, stack: StackContents) -> None:
+        """One single pass over a popped stack (Algorithm 4's replay, section 5).
+
+        Targets are computed with the model as updated by the newer transitions of
+        the same pass, so a reward propagates back through the whole episode in
+        one pass.  ``train/td_error`` is ``|target - Q(s, a)|`` with ``Q(s, a)``
+        from the model before the pass.
+        """
+        assert self.igmn is not None
+        state_dim, n_actions = self.policy.state_dim, self.policy.n_actions
+        n = len(stack.rewards)
+        states = stack.observations.reshape(n, state_dim).astype(np.float64)
+        next_states = stack.next_observations.reshape(n, state_dim).astype(np.float64)
+        rewards = stack.rewards
+        if self._vec_normalize_env is not None:  # the stack holds raw data, the policy sees normalized
+            states = self._vec_normalize_env.normalize_obs(states)
+            next_states = self._vec_normalize_env.normalize_obs(next_states)
+            rewards = self._vec_normalize_env.normalize_reward(rewards)
+        actions = stack.actions.reshape(n).astype(np.int64)
+        if self.separate_q_rate:
+            alpha = float(self.lr_schedule(self._current_progress_remaining))
+            IGMN._check_alpha(alpha)  # before any update: a bad schedule leaves the model as it was
+            self.igmn.alpha = alpha
+            self.logger.record("train/learning_rate", alpha)
+        discount = self.gamma * (~stack.terminated)
+        q_before = self.policy.q_values(states)[np.arange(n), actions]
+        x = np.full((n, state_dim + n_actions), np.nan)
+        x[:, :state_dim] = states
+        targets = np.empty(n)
+        recall, learn = self.igmn.recall, self.igmn.learn
+        for i in range(n):
+            # States were checked finite when stored; only the target can still go bad (diverging Q).
+            target = float(rewards[i] + discount[i] * recall(next_states[i], state_dim, check_input=False).max())
+            if not math.isfinite(target):
+                raise ValueError(f"non-finite Q-learning target {target} at step {self.num_timesteps}: Q diverged")
+            targets[i] = x[i, state_dim + actions[i]] = target
+            learn(x[i], check_input=False)
+        self._n_updates += n
+        self._last_td_error = float(np.mean(np.abs(targets - q_before)))
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/td_error", self._last_td_error)
+        self.logger.record("igmn/n_components", self.igmn.n_components_)
+        self.logger.record("igmn/components_created", self.igmn.n_created_)
+
+    def learn(
+        self: SelfQIGMN,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "QIGMN",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfQIGMN:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    # ----------------------------------------------------------- persistence
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        # The policy has no parameters and no optimizer; the IGMN is pickled with the
+        # other attributes (numpy arrays must stay out of the weights_only state_dict).
+        return ["policy"], []
