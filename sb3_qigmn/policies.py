@@ -26,7 +26,7 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) ->
     if not isinstance(action_space, spaces.Discrete):
         hint = {
             spaces.Box: "continuous actions need an actor (see SAC/TD3) or a discretizing ActionWrapper",
-            spaces.MultiDiscrete: "flatten the action combinations into one gymnasium.spaces.Discrete with an ActionWrapper",
+            spaces.MultiDiscrete: "flatten the action combinations into one Discrete space with an ActionWrapper",
             spaces.MultiBinary: "map the binary vectors to one gymnasium.spaces.Discrete with an ActionWrapper",
         }.get(type(action_space), "use a gymnasium.spaces.Discrete action space")
         raise TypeError(f"QIGMN supports only Discrete action spaces, got action space {action_space}: {hint}")

@@ -1,0 +1,406 @@
+"""QIGMN as a Stable-Baselines3 algorithm (issue 3, acceptance 1)."""
+
+from __future__ import annotations
+
+import glob
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from gymnasium.wrappers import TimeLimit
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
+
+
+class ChainEnv(gym.Env):
+    """obs = [t / 10]; the reward of step t (t = 1, 2, ...) is t; terminates after ``length`` steps.
+
+    ``bad_at`` makes the ``bad_at``-th step since construction return a NaN observation
+    (``bad="obs"``) or an inf reward.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, length: int = 5, bad_at: int | None = None, bad: str = "obs") -> None:
+        self.observation_space = spaces.Box(-1.0, 10.0, (1,), np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.length, self.bad_at, self.bad = length, bad_at, bad
+        self.t = self.total_steps = 0
+        self.actions: list[int] = []  # every action taken, in order
+
+    def _obs(self) -> np.ndarray:
+        return np.array([self.t / 10.0], dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        self.total_steps += 1
+        self.actions.append(int(action))
+        obs, reward = self._obs(), float(self.t)
+        if self.total_steps == self.bad_at:
+            if self.bad == "obs":
+                obs[0] = np.nan
+            else:
+                reward = math.inf
+        return obs, reward, self.t >= self.length, False, {}
+
+
+class SpaceEnv(gym.Env):
+    """An env with arbitrary spaces, for the bad-input checks."""
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space) -> None:
+        self.observation_space, self.action_space = observation_space, action_space
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        return self.observation_space.sample(), 0.0, True, False, {}
+
+
+def _record(model: QIGMN) -> tuple[list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
+    """Wrap the estimator's learn/recall to record every learned vector and every recall."""
+    learned: list[np.ndarray] = []
+    recalled: list[tuple[np.ndarray, np.ndarray]] = []
+    igmn = model.igmn
+    learn, recall = igmn.learn, igmn.recall
+
+    def recording_learn(x: np.ndarray, check_input: bool = True) -> IGMN:
+        learned.append(np.array(x))
+        return learn(x, check_input=check_input)
+
+    def recording_recall(x_in: np.ndarray, n_inputs: int | None = None, **kw: Any) -> Any:
+        out = recall(x_in, n_inputs, **kw)
+        if np.ndim(x_in) == 1:
+            recalled.append((np.array(x_in), np.array(out)))
+        return out
+
+    igmn.learn, igmn.recall = recording_learn, recording_recall  # type: ignore[method-assign]
+    return learned, recalled
+
+
+# ---------------------------------------------------------------------------
+# Construction forms
+# ---------------------------------------------------------------------------
+def test_env_id_as_first_argument() -> None:
+    model = QIGMN("CartPole-v1", seed=0)
+    assert model.policy_class is IGMNPolicy and model.n_envs == 1
+    model.learn(300)
+
+
+def test_sb3_positional_form() -> None:
+    model = QIGMN("IGMNPolicy", gym.make("CartPole-v1"), seed=0).learn(200)
+    assert isinstance(model.policy, IGMNPolicy)
+
+
+def test_zoo_keyword_form_with_schedule() -> None:
+    env = make_vec_env("CartPole-v1", n_envs=1, seed=0)
+    seen: list[float] = []
+
+    def schedule(progress_remaining: float) -> float:
+        seen.append(progress_remaining)
+        return 0.2 * progress_remaining
+
+    model = QIGMN(env=env, policy="IGMNPolicy", learning_rate=schedule, buffer_size=50, seed=0)
+    model.learn(400)
+    assert seen and min(seen) < 0.5  # called as training progressed
+    assert model.igmn is not None and model.igmn.alpha == pytest.approx(0.2 * min(seen[1:]), rel=0.5)
+
+
+def test_unknown_policy_name_with_env() -> None:
+    with pytest.raises(ValueError, match="Policy 'MlpPolicy' unknown"):
+        QIGMN("MlpPolicy", "CartPole-v1")
+
+
+# ---------------------------------------------------------------------------
+# Learning smoke runs
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_learn_with_truncation(n_envs: int) -> None:
+    env = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0, env_kwargs={"max_episode_steps": 20})
+    model = QIGMN(env=env, buffer_size=8, seed=0)
+    model.learn(600)
+    assert model.num_timesteps >= 600
+    assert model._n_updates > 0 and model.igmn.n_components_ >= 1
+    # every stored transition is learned exactly once: at most one partial stack per env is pending
+    assert model._n_updates + model.replay_buffer.size() == model.num_timesteps
+
+
+def test_subproc_vec_env() -> None:
+    env = make_vec_env("CartPole-v1", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
+    try:
+        model = QIGMN(env=env, seed=0).learn(400)
+        assert model._n_updates + model.replay_buffer.size() == model.num_timesteps
+    finally:
+        env.close()
+
+
+def test_seeded_runs_are_identical() -> None:
+    runs = []
+    for _ in range(2):
+        model = QIGMN("CartPole-v1", seed=3).learn(1500)
+        runs.append((model.igmn.means_, model.igmn.precisions_, [ep["r"] for ep in model.ep_info_buffer]))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert runs[0][2] == runs[1][2]
+    other = QIGMN("CartPole-v1", seed=4).learn(1500)
+    assert [ep["r"] for ep in other.ep_info_buffer] != runs[0][2]
+
+
+def test_evaluate_policy_and_greedy_predict() -> None:
+    model = QIGMN("CartPole-v1", seed=0).learn(1000)
+    mean, std = evaluate_policy(model, model.get_env(), n_eval_episodes=3)
+    assert 1 <= mean <= 500 and std >= 0
+    obs = np.random.default_rng(0).uniform(-0.1, 0.1, size=(16, 4)).astype(np.float32)
+    model.exploration_rate = 1.0  # deterministic=True must ignore exploration
+    actions, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(actions, np.argmax(model.policy.q_values(obs), axis=1))
+    single, _ = model.predict(obs[0], deterministic=True)
+    assert single.shape == () and single == actions[0]
+
+
+def test_exploration_is_epsilon_greedy() -> None:
+    model = QIGMN("CartPole-v1", seed=0).learn(200)
+    obs = np.zeros((4000, 4), dtype=np.float32)
+    greedy = model.predict(obs, deterministic=True)[0]
+    model.exploration_rate = 0.5
+    np.random.seed(0)
+    acted = model.predict(obs, deterministic=False)[0]
+    # a random action equals the greedy one half the time: expected mismatch rate 0.25
+    assert 0.2 < np.mean(acted != greedy) < 0.3
+
+
+# ---------------------------------------------------------------------------
+# The single LIFO pass and the target rule, on a hand-made environment
+# ---------------------------------------------------------------------------
+def test_lifo_order_and_single_use() -> None:
+    env = DummyVecEnv([lambda: ChainEnv(length=5)])
+    model = QIGMN(env=env, buffer_size=2, gamma=0.5, exploration_initial_eps=0.0, seed=0)
+    learned, _ = _record(model)
+    model.learn(10)  # two episodes of 5 steps; the stack of 2 fills at steps 2 and 4, the episode ends at 5
+    states = [round(float(x[0]) * 10) for x in learned]
+    assert states == [1, 0, 3, 2, 4] * 2
+    assert model._n_updates == 10 and model.replay_buffer.size() == 0
+
+
+def test_target_goes_in_the_taken_action_slot() -> None:
+    chain = ChainEnv(length=5)
+    model = QIGMN(
+        env=DummyVecEnv([lambda: chain]), buffer_size=5, exploration_initial_eps=0.5, exploration_fraction=1.0, seed=1
+    )
+    learned, _ = _record(model)
+    model.learn(20)  # four episodes of 5 steps, one pass each, newest first
+    taken = np.array(chain.actions)
+    assert len(set(taken.tolist())) == 2  # both actions occur, so a wrong slot would show
+    for row, x in enumerate(learned):
+        episode, t = divmod(row, 5)[0], 4 - row % 5  # state t/10 is the start of that episode's transition t
+        assert round(float(x[0]) * 10) == t
+        assert np.flatnonzero(~np.isnan(x[1:])).tolist() == [taken[episode * 5 + t]]
+
+
+@pytest.mark.parametrize("order", ["fifo", "random"])
+def test_other_replay_orders_still_use_each_transition_once(order: str) -> None:
+    env = DummyVecEnv([lambda: ChainEnv(length=6)])
+    model = QIGMN(env=env, buffer_size=6, replay_order=order, seed=0)
+    learned, _ = _record(model)
+    model.learn(6)
+    states = [round(float(x[0]) * 10) for x in learned]
+    assert sorted(states) == list(range(6))
+    if order == "fifo":
+        assert states == list(range(6))
+
+
+def test_target_rule_terminal_and_truncated() -> None:
+    """Terminal: target = r.  Truncated by a TimeLimit: target = r + gamma max_a Q(s'), s' the last obs."""
+    gamma = 0.5
+    env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=3), max_episode_steps=10)])
+    model = QIGMN(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0)
+    learned, recalled = _record(model)
+    model.learn(3)  # one episode, terminated at t = 3
+    first = learned[0]  # newest first: the terminal transition 2 -> 3 with reward 3
+    assert round(float(first[0]) * 10) == 2
+    assert np.nansum(first[1:]) == pytest.approx(3.0) and np.isnan(first[1:]).sum() == 1
+
+    env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=100), max_episode_steps=3)])
+    model = QIGMN(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0)
+    learned, recalled = _record(model)
+    model.learn(3)  # one episode, truncated at t = 3
+    first = learned[0]
+    assert round(float(first[0]) * 10) == 2
+    pass_recalls = [(s, q) for s, q in recalled if s.shape == (1,)]
+    s_next, q_next = pass_recalls[0]
+    assert s_next[0] == pytest.approx(0.3)  # the terminal observation, not the reset one
+    assert np.nansum(first[1:]) == pytest.approx(3.0 + gamma * q_next.max())
+    assert q_next.max() > 0  # the bootstrap term is really there (q_init = 7)
+    # and every later transition of the pass bootstraps from the model as just updated
+    for x, (s, q) in zip(learned[1:], pass_recalls[1:]):
+        t = round(float(x[0]) * 10)
+        assert s[0] == pytest.approx((t + 1) / 10)
+        assert np.nansum(x[1:]) == pytest.approx(t + 1 + gamma * q.max())
+
+
+# ---------------------------------------------------------------------------
+# Save / load
+# ---------------------------------------------------------------------------
+def test_save_load_round_trip(tmp_path: Path) -> None:
+    model = QIGMN("CartPole-v1", seed=0, buffer_size=100).learn(1500)
+    path = tmp_path / "qigmn.zip"
+    model.save(path)
+    loaded = QIGMN.load(path, env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    obs = np.random.default_rng(0).uniform(-0.2, 0.2, size=(32, 4)).astype(np.float32)
+    np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(loaded.igmn.precisions_, model.igmn.precisions_)
+    assert loaded.policy.igmn is loaded.igmn
+    before = loaded.igmn.n_updates_
+    loaded.learn(500, reset_num_timesteps=False)
+    assert loaded.igmn.n_updates_ > before
+    assert not np.array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
+
+
+def test_load_without_env_can_predict(tmp_path: Path) -> None:
+    model = QIGMN("CartPole-v1", seed=0).learn(500)
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m.zip")
+    obs = np.zeros(4, dtype=np.float32)
+    assert loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]
+
+
+# ---------------------------------------------------------------------------
+# Logging
+# ---------------------------------------------------------------------------
+def test_logged_keys_csv_and_tensorboard(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    model = QIGMN("CartPole-v1", seed=0, tensorboard_log=str(tmp_path / "tb"))
+    model.learn(2000, log_interval=1)
+    events = glob.glob(str(tmp_path / "tb" / "QIGMN_1" / "events.out.tfevents.*"))
+    assert events
+    acc = EventAccumulator(events[0])
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    for key in [
+        "rollout/exploration_rate",
+        "rollout/ep_rew_mean",
+        "igmn/n_components",
+        "igmn/components_created",
+        "train/td_error",
+        "time/fps",
+    ]:
+        assert key in tags, key
+
+    csv_model = QIGMN("CartPole-v1", seed=0)
+    csv_model.set_logger(configure(str(tmp_path / "csv"), ["csv"]))
+    csv_model.learn(1000, log_interval=1)
+    header = (tmp_path / "csv" / "progress.csv").read_text().splitlines()[0].split(",")
+    for key in ["train/n_updates", "train/td_error", "igmn/n_components", "rollout/exploration_rate"]:
+        assert key in header, key
+
+
+def test_progress_bar() -> None:
+    QIGMN("CartPole-v1", seed=0).learn(200, progress_bar=True)
+
+
+# ---------------------------------------------------------------------------
+# Paper's freeze-on-threshold trick
+# ---------------------------------------------------------------------------
+def test_freeze_on_threshold_stops_learning_and_exploring() -> None:
+    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=1.0, freeze_window=3, exploration_initial_eps=0.5)
+    model.learn(300)
+    assert model.frozen_ and model.exploration_rate == 0.0
+    updates = model.igmn.n_updates_ + model.igmn.n_created_
+    model.learn(300, reset_num_timesteps=False)
+    assert model.igmn.n_updates_ + model.igmn.n_created_ == updates
+
+
+def test_no_freeze_below_threshold() -> None:
+    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=10_000.0, freeze_window=3).learn(300)
+    assert not model.frozen_
+
+
+# ---------------------------------------------------------------------------
+# Bad input
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("env", "match"),
+    [
+        (lambda: gym.make("Pendulum-v1"), "Discrete action spaces, got action space Box"),
+        (lambda: SpaceEnv(spaces.Box(-1, 1, (3,)), spaces.MultiDiscrete([2, 3])), "got action space MultiDiscrete"),
+        (lambda: SpaceEnv(spaces.Box(-1, 1, (3,)), spaces.MultiBinary(3)), "got action space MultiBinary"),
+        (
+            lambda: SpaceEnv(spaces.Dict({"a": spaces.Box(-1, 1, (2,))}), spaces.Discrete(2)),
+            "Dict observation spaces.*FlattenObservation",
+        ),
+        (
+            lambda: SpaceEnv(spaces.Box(0, 255, (32, 32, 3), np.uint8), spaces.Discrete(2)),
+            "image observations",
+        ),
+        (lambda: SpaceEnv(spaces.Discrete(5), spaces.Discrete(2)), "Box observation spaces.*Discrete"),
+    ],
+)
+def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
+    with pytest.raises(TypeError, match=match):
+        QIGMN(env())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"gamma": 1.5}, "gamma"),
+        ({"beta": 0.0}, "beta"),
+        ({"delta": -1.0}, "delta"),
+        ({"learning_rate": 1.0}, "learning_rate"),
+        ({"buffer_size": 0}, "buffer_size"),
+        ({"novelty": "some"}, "novelty"),
+        ({"obs_range": [1.0, 2.0]}, "obs_range"),
+    ],
+)
+def test_bad_hyperparameters(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        QIGMN("CartPole-v1", **kwargs)
+
+
+@pytest.mark.parametrize(("bad", "match"), [("obs", "non-finite observation"), ("reward", "non-finite reward")])
+def test_non_finite_step_raises_and_model_stays_usable(tmp_path: Path, bad: str, match: str) -> None:
+    env = DummyVecEnv([lambda: ChainEnv(length=4, bad_at=7, bad=bad)])
+    model = QIGMN(env=env, buffer_size=10, seed=0)
+    with pytest.raises(ValueError, match=f"{match}.*at step 7"):
+        model.learn(20)
+    assert model._n_updates == 4  # the first episode was learned; nothing from the bad step
+    assert model.replay_buffer.size() == 2  # steps 5 and 6 of the second episode wait on the stack
+    assert np.all(np.isfinite(model.igmn.precisions_)) and np.all(np.isfinite(model.igmn.means_))
+    model.predict(np.zeros(1, dtype=np.float32), deterministic=True)
+    model.save(tmp_path / "after_error")
+    model.set_env(DummyVecEnv([lambda: ChainEnv(length=4)]))
+    model.learn(8)
+    assert QIGMN.load(tmp_path / "after_error.zip").igmn.n_updates_ >= 1
+
+
+def test_non_finite_observation_in_predict() -> None:
+    model = QIGMN("CartPole-v1", seed=0).learn(100)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        model.predict(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
+
+
+def test_buffer_refuses_to_overflow_and_is_never_sampled() -> None:
+    buf = LIFOReplayBuffer(2, spaces.Box(-1, 1, (1,)), spaces.Discrete(2))
+    for _ in range(2):
+        buf.add(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), np.zeros(1), np.zeros(1), [{}])
+    with pytest.raises(RuntimeError, match="full"):
+        buf.add(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), np.zeros(1), np.zeros(1), [{}])
+    with pytest.raises(NotImplementedError):
+        buf.sample(1)
+    assert list(buf.ready_envs()) == [0] and buf.pop(0).rewards.shape == (2,) and buf.size() == 0
