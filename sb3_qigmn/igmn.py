@@ -61,15 +61,39 @@ well-conditioned data.
 Missing entries (NaN)
 ---------------------
 Posteriors and the novelty test use the marginal over the observed entries.
-An unobserved entry never moves its mean.  ``missing_covariance="keep"``
-(default) gives it rate 0, so its variance is untouched and its covariances
-with the observed entries decay by ``sqrt(1 - w_observed)``.
-``missing_covariance="mean"`` is the upstream RL variant: the entry is filled
-with the component's own mean, which keeps rate ``w`` for the covariance and
-therefore shrinks that row and column by ``(1 - w)`` at every update.  A new
-component created from a vector with missing entries takes, for those entries,
-the model's conditional mean given the observed ones (``mean_ini`` when the
-model is empty).
+Three covariance rules:
+
+* ``"keep"`` (default; the paper's "null values do not update IGMN
+  parameters"): the entry gets rate 0, so its mean and variance are untouched
+  and its covariances with the observed entries decay by ``sqrt(1 - w)``.
+* ``"mean"`` (an upstream RL variant): the entry is filled with the
+  component's own mean, so its row and column shrink by ``(1 - w)`` at every
+  update while its mean stays.
+* ``"impute"`` (online EM): the entry is filled, per component, with its
+  conditional expectation given the observed entries,
+  ``e_m = -Lam_mm^-1 Lam_mo e_o``.  The update is then an ordinary one with
+  ``e~ = [e_o, e_m]``, and ``Lam e~ = [Sigma_oo^-1 e_o, 0]``, so it stays one
+  exact rank-one step.  The missing entry's mean moves only by ``w e_m``,
+  which leaves its conditional prediction given the observed entries
+  unchanged: the unobserved value itself exerts no pull.  Unlike "keep" and
+  "mean", this preserves the regression of a missing entry on the observed
+  ones (measured in ``tests/test_igmn.py``); its conditional variance shrinks
+  by ``(1 - w)`` per missing update (the E-step's covariance term is omitted).
+
+A new component created from a vector with missing entries takes, for those
+entries, the model's conditional mean given the observed ones (``mean_ini``
+when the model is empty).
+
+Mixed rates
+-----------
+With ``alpha_dims``, ``covariance_rate="per_dim"`` scales the covariance by
+``S = diag(sqrt(1 - w_i))``, so cross terms decay at ``1 - sqrt((1-w_i)(1-w_j))``
+while a positive-definite increment can only add ``sqrt(w_i w_j)`` of
+``e_i e_j`` (Cauchy-Schwarz): with ``w_state = 1/sp -> 0`` the
+state/Q cross-covariance, hence the regression of Q on the state, fades like
+``sqrt(w_state / alpha)``.  ``covariance_rate="max"`` updates the covariance at
+the largest rate among the observed dims (one exact rank-one step) while each
+mean keeps its own rate, which keeps the cross-covariance alive.
 """
 
 from __future__ import annotations
@@ -86,7 +110,8 @@ __all__ = ["IGMN"]
 _LOG_2PI = float(np.log(2.0 * np.pi))
 
 CovarianceUpdate = Literal["igmn", "exact"]
-MissingCovariance = Literal["keep", "mean"]
+MissingCovariance = Literal["keep", "mean", "impute"]
+CovarianceRate = Literal["per_dim", "max"]
 
 
 # --------------------------------------------------------------------------
@@ -167,12 +192,14 @@ def _marginal_mahalanobis(
     precisions: np.ndarray,
     log_det: np.ndarray,
     keep: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Squared Mahalanobis distance (eq. 1) and log|C| of the marginal over ``keep``.
 
     The marginal of dims ``o`` has precision ``Lam_oo - Lam_om Lam_mm^-1 Lam_mo``
     (Schur complement) and ``log|C_oo| = log|C| + log|Lam_mm|``; only the
-    small dropped block ``Lam_mm`` is ever factorised.
+    small dropped block ``Lam_mm`` is ever factorised.  The same block gives
+    the conditional expectation of the dropped deviations,
+    ``e_m = -Lam_mm^-1 Lam_mo e_o``.
 
     Parameters
     ----------
@@ -188,17 +215,25 @@ def _marginal_mahalanobis(
     -------
     d2 : ndarray of shape (K,)
     log_det_marginal : ndarray of shape (K,)
+    imputed : ndarray of shape (K, D)
+        ``e~``: ``diff`` on ``keep``, the conditional expectation ``e_m`` elsewhere.
+    lam_imputed : ndarray of shape (K, D)
+        ``Lam e~``, equal to ``[Sigma_oo^-1 e_o, 0]``.
     """
     drop = ~keep
     e = np.where(keep, diff, 0.0)
     lam_e = _matvec(precisions, e)  # = Lam[:, :, keep] @ e_keep
     lam_dd_inv, lam_dd_log_det = _inv_and_log_det(precisions[:, drop][:, :, drop])
-    y = lam_e[:, drop]
-    z = _matvec(lam_dd_inv, y)
+    y = lam_e[:, drop]  # Lam_mo e_o
+    z = _matvec(lam_dd_inv, y)  # -e_m
     d2 = (e * lam_e).sum(1) - (y * z).sum(1)
     log_det_marginal = log_det + lam_dd_log_det
+    imputed = e.copy()
+    imputed[:, drop] = -z
+    lam_imputed = lam_e - _matvec(precisions[:, :, drop], z)
+    lam_imputed[:, drop] = 0.0  # exactly zero in exact arithmetic
     # Rounding in the Schur complement can give -1e-16 for a point at the mean.
-    return np.maximum(d2, 0.0), log_det_marginal
+    return np.maximum(d2, 0.0), log_det_marginal, imputed, lam_imputed
 
 
 def _log_posteriors(d2: np.ndarray, log_det: np.ndarray, n_dims: int, sp: np.ndarray) -> np.ndarray:
@@ -544,8 +579,12 @@ class IGMN:
     variance_floor : float, default=1e-10
         Conditional variance of dim ``i`` never falls below
         ``variance_floor * sigma_ini_i**2``.
-    missing_covariance : {"keep", "mean"}, default="keep"
+    missing_covariance : {"keep", "mean", "impute"}, default="keep"
         Covariance rule for missing (NaN) entries; see the module docstring.
+    covariance_rate : {"per_dim", "max"}, default="per_dim"
+        With ``alpha_dims``: scale the covariance per dimension (cross terms
+        by the geometric mean), or update it at the largest observed rate
+        (see "Mixed rates" in the module docstring).
     mean_ini : float or array-like of shape (dim,), default=0.0
         Value of entries no component informs: missing entries of a new
         component when the model is empty, and ``recall`` of an empty model.
@@ -587,6 +626,7 @@ class IGMN:
         min_shrink: float = 0.1,
         variance_floor: float = 1e-10,
         missing_covariance: MissingCovariance = "keep",
+        covariance_rate: CovarianceRate = "per_dim",
         mean_ini: float | Sequence[float] | np.ndarray = 0.0,
         max_components: int | None = None,
         v_min: float | None = None,
@@ -602,6 +642,7 @@ class IGMN:
         self.min_shrink = min_shrink
         self.variance_floor = variance_floor
         self.missing_covariance = missing_covariance
+        self.covariance_rate = covariance_rate
         self.mean_ini = mean_ini
         self.max_components = max_components
         self.v_min = v_min
@@ -637,8 +678,10 @@ class IGMN:
         self._check_alpha(self.alpha)
         if self.covariance_update not in ("igmn", "exact"):
             raise ValueError(f"covariance_update must be 'igmn' or 'exact', got {self.covariance_update!r}")
-        if self.missing_covariance not in ("keep", "mean"):
-            raise ValueError(f"missing_covariance must be 'keep' or 'mean', got {self.missing_covariance!r}")
+        if self.missing_covariance not in ("keep", "mean", "impute"):
+            raise ValueError(f"missing_covariance must be 'keep', 'mean' or 'impute', got {self.missing_covariance!r}")
+        if self.covariance_rate not in ("per_dim", "max"):
+            raise ValueError(f"covariance_rate must be 'per_dim' or 'max', got {self.covariance_rate!r}")
         if not 0.0 < self.min_shrink < 1.0:
             raise ValueError(f"min_shrink must be in (0, 1), got {self.min_shrink!r}")
         if not 0.0 < self.variance_floor < 1.0:
@@ -780,11 +823,7 @@ class IGMN:
             if self._is_novel(d2_nov, df):
                 self._create(x, None)
                 return
-            post = self._posteriors(d2, self.log_det_covariances_, self.dim)
-            if self._alpha_mask is None:
-                self._update_uniform(diff, post, lam_e, d2)
-            else:
-                self._update_general(diff, post, None)
+            self._update(diff, self._posteriors(d2, self.log_det_covariances_, self.dim), None, lam_e, d2)
             self._prune()
             return
         if self.n_components_ == 0:
@@ -792,28 +831,37 @@ class IGMN:
             return
         observed = ~missing
         diff = np.where(observed, x, 0.0) - self.means_
-        diff[:, missing] = 0.0  # an unobserved entry has no error
+        diff[:, missing] = 0.0  # an unobserved entry has no error of its own
         n_obs = int(observed.sum())
-        n_in = self._prefix_split(missing)
         nov = self._novelty_mask
-        if n_in is not None and (nov is None or (nov[:n_in].all() and not nov[n_in:].any())):
+        n_in = self._prefix_split(missing)
+        lam_diff = None
+        if self.missing_covariance == "impute":
+            d2, log_det_o, diff, lam_diff = _marginal_mahalanobis(
+                diff, self.precisions_, self.log_det_covariances_, observed
+            )
+            d2_in = None
+        elif n_in is not None and (nov is None or (nov[:n_in].all() and not nov[n_in:].any())):
             # Fast route: missing entries all in the target block of a prefix split.
             d2, log_det_o, d2_in = _marginal_from_terms(x, missing, self._recall_terms(n_in), n_in)
-            d2_nov, df = (d2, n_obs) if nov is None else (d2_in, n_in)
         else:
-            d2, log_det_o = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)
-            nov_keep = observed if nov is None else nov & observed
-            df = int(nov_keep.sum())
-            if df == 0:
-                d2_nov = np.zeros_like(d2)  # no observed novelty dim: nothing to be novel in
-            elif nov is None:
-                d2_nov = d2
-            else:
-                d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, nov_keep)[0]
+            d2, log_det_o = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)[:2]
+            d2_in = None
+        nov_keep = observed if nov is None else nov & observed
+        df = int(nov_keep.sum())
+        if df == 0:
+            d2_nov = np.zeros_like(d2)  # no observed novelty dim: nothing to be novel in
+        elif nov is None:
+            d2_nov = d2
+        elif d2_in is not None:
+            d2_nov = d2_in
+        else:
+            d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, nov_keep)[0]
         if self._is_novel(d2_nov, df):
             self._create(x, missing)
             return
-        self._update_general(diff, self._posteriors(d2, log_det_o, n_obs), missing)
+        post = self._posteriors(d2, log_det_o, n_obs)
+        self._update(diff, post, missing, lam_diff, d2 if lam_diff is not None else None)
         self._prune()
 
     def _prefix_split(self, missing: np.ndarray) -> int | None:
@@ -841,41 +889,69 @@ class IGMN:
             return np.ones(1)
         return np.exp(_log_posteriors(d2, log_det, n_dims, self.sp_))
 
-    def _update_uniform(self, diff: np.ndarray, post: np.ndarray, lam_e: np.ndarray, d2: np.ndarray) -> None:
-        """Algorithm 2 when all dims share the rate ``w = p / sp`` (eqs. 4-9, 12)."""
-        sp = self.sp_ + post  # eq. 5
-        w = post / sp  # eq. 7
-        prec, log_det, clipped = _update_precisions_uniform(
-            self.precisions_, self.log_det_covariances_, lam_e, d2, w, self.covariance_update, self.min_shrink
-        )
-        self._commit_update(w[:, None] * diff, prec, log_det, sp, clipped)
+    def _rates(self, post: np.ndarray, sp: np.ndarray) -> np.ndarray:
+        """Per-dimension learning rates of shape (K, D): ``p/sp`` (eq. 7), ``p * alpha`` on ``alpha_dims``."""
+        rate = np.repeat((post / sp)[:, None], self.dim, axis=1)
+        if self._alpha_mask is not None:
+            rate[:, self._alpha_mask] = (post * self.alpha)[:, None]  # paper's separate rate for Q
+        return rate
 
-    def _update_general(self, diff: np.ndarray, post: np.ndarray, missing: np.ndarray | None) -> None:
-        """Algorithm 2 with per-dimension rates (``alpha_dims``) and/or missing entries.
+    def _update(
+        self,
+        diff: np.ndarray,
+        post: np.ndarray,
+        missing: np.ndarray | None,
+        lam_diff: np.ndarray | None,
+        d2: np.ndarray | None,
+    ) -> None:
+        """Update every component by its posterior (Algorithm 2), without any inversion.
 
         Parameters
         ----------
         diff : ndarray of shape (K, D)
-            ``x - mu_j`` with zeros at missing entries (eq. 6).
+            ``x - mu_j`` (eq. 6); at missing entries zero, or the imputed deviation
+            under ``missing_covariance="impute"``.
         post : ndarray of shape (K,)
             Posteriors ``p(j|x)`` (eq. 3).
         missing : ndarray of bool, shape (D,), or None
+        lam_diff, d2 : ndarray of shape (K, D) and (K,), or None
+            ``Lam diff`` and ``diff^T Lam diff`` when already known; with a common
+            covariance rate they allow the single-outer-product update.
         """
         sp = self.sp_ + post  # eq. 5
-        rate = np.repeat((post / sp)[:, None], self.dim, axis=1)  # eq. 7
-        if self._alpha_mask is not None:
-            rate[:, self._alpha_mask] = (post * self.alpha)[:, None]  # paper's alpha variant
-        decay = rate
-        if missing is not None:
-            if self.missing_covariance == "keep":
-                decay = rate.copy()
+        rate = self._rates(post, sp)
+        mean_rate = rate
+        if missing is not None and self.missing_covariance != "impute":
+            mean_rate = rate.copy()
+            mean_rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
+        common = self._alpha_mask is None or self.covariance_rate == "max"
+        w_cov = rate.max(axis=1) if self._alpha_mask is not None else rate[:, 0]
+        if common and lam_diff is not None and d2 is not None:
+            prec, log_det, clipped = _update_precisions_uniform(
+                self.precisions_,
+                self.log_det_covariances_,
+                lam_diff,
+                d2,
+                w_cov,
+                self.covariance_update,
+                self.min_shrink,
+            )
+        else:
+            cov_rate = np.repeat(w_cov[:, None], self.dim, axis=1) if common else rate
+            decay = cov_rate
+            if missing is not None and self.missing_covariance == "keep":
+                decay = cov_rate.copy()
                 decay[:, missing] = 0.0
-            rate = rate.copy()
-            rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
-        prec, log_det, clipped = _update_precisions(
-            self.precisions_, self.log_det_covariances_, diff, rate, decay, self.covariance_update, self.min_shrink
-        )
-        self._commit_update(rate * diff, prec, log_det, sp, clipped)
+            prec, log_det, clipped = _update_precisions(
+                self.precisions_,
+                self.log_det_covariances_,
+                diff,
+                cov_rate,
+                decay,
+                self.covariance_update,
+                self.min_shrink,
+            )
+        self._commit_update(mean_rate * diff, prec, log_det, sp, clipped)
 
     def _commit_update(
         self, delta_mu: np.ndarray, prec: np.ndarray, log_det: np.ndarray, sp: np.ndarray, clipped: np.ndarray
@@ -981,7 +1057,7 @@ class IGMN:
         for i in np.flatnonzero(~full):  # rows with their own marginal: a loop over rows, not over K
             observed = ~missing[i]
             diff = np.where(observed, X[i], 0.0) - self.means_
-            d2, log_det = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)
+            d2, log_det = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)[:2]
             out[i] = -0.5 * (d2 + log_det + observed.sum() * _LOG_2PI) + log_prior
         return out
 

@@ -34,6 +34,7 @@ class NaiveIGMN:
         min_shrink: float = 0.1,
         variance_floor: float = 1e-10,
         missing_covariance: str = "keep",
+        covariance_rate: str = "per_dim",
         mean_ini: float | np.ndarray = 0.0,
         max_components: int | None = None,
     ) -> None:
@@ -50,6 +51,7 @@ class NaiveIGMN:
         self.min_shrink = min_shrink
         self.max_precision = 1.0 / (variance_floor * self.sigma2)
         self.missing_covariance = missing_covariance
+        self.covariance_rate = covariance_rate
         self.mean_ini = np.broadcast_to(np.asarray(mean_ini, dtype=float), (dim,)).copy()
         self.max_components = max_components
         self.means_ = np.empty((0, dim))
@@ -112,19 +114,29 @@ class NaiveIGMN:
         sp = self.sp_ + p
         rate = np.repeat((p / sp)[:, None], self.dim, axis=1)
         rate[:, self.alpha_mask] = (p * self.alpha)[:, None]
-        decay = rate.copy()
-        rate[:, miss] = 0.0
-        if self.missing_covariance == "keep":
-            decay[:, miss] = 0.0
         e = np.where(o, x, 0.0) - self.means_
         e[:, miss] = 0.0
+        mean_rate = rate.copy()
+        if self.missing_covariance == "impute":
+            # E[x_m - mu_m | x_o] = C_mo C_oo^-1 e_o, from covariance blocks
+            c_mo = self.covariances_[:, miss][:, :, o]
+            c_oo = self.covariances_[:, o][:, :, o]
+            e[:, miss] = np.einsum("kmo,ko->km", c_mo @ np.linalg.inv(c_oo), e[:, o])
+        else:
+            mean_rate[:, miss] = 0.0
+        cov_rate = rate.copy()
+        if not self.alpha_mask.any() or self.covariance_rate == "max":
+            cov_rate[:] = rate.max(axis=1, keepdims=True)
+        decay = cov_rate.copy()
+        if self.missing_covariance == "keep":
+            decay[:, miss] = 0.0
         s = np.sqrt(1 - decay)
         c = self.covariances_ * s[:, :, None] * s[:, None, :]
         if self.covariance_update == "igmn":
-            a = np.sqrt(rate) * (1 - rate) * e
-            b = rate * e
+            a = np.sqrt(cov_rate) * (1 - cov_rate) * e
+            b = cov_rate * e
         else:
-            a = np.sqrt(rate * (1 - rate)) * e
+            a = np.sqrt(cov_rate * (1 - cov_rate)) * e
             b = np.zeros_like(e)
         c = c + a[:, :, None] * a[:, None, :]
         r = np.einsum("ki,kij,kj->k", b, np.linalg.inv(c), b)
@@ -137,7 +149,7 @@ class NaiveIGMN:
         g = np.sqrt(np.maximum(diag_prec / self.max_precision, 1.0))  # variance floor
         c = c * g[:, :, None] * g[:, None, :]
         self.covariances_ = c
-        self.means_ = self.means_ + rate * e
+        self.means_ = self.means_ + mean_rate * e
         self.sp_ = sp
         self.v_ = self.v_ + 1
 

@@ -22,6 +22,16 @@ OPTION_SETS = {
     "novelty-subset": {"novelty_dims": [0, 1, 2, 3]},
     "missing-mean-rule": {"missing_covariance": "mean", "alpha_dims": [4, 5], "alpha": 0.2},
     "pd-tight": {"min_shrink": 0.5},
+    "impute": {"missing_covariance": "impute"},
+    "impute-alpha": {"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.3},
+    "impute-alpha-max": {
+        "missing_covariance": "impute",
+        "alpha_dims": [4, 5],
+        "alpha": 0.3,
+        "covariance_rate": "max",
+        "covariance_update": "exact",
+    },
+    "alpha-max": {"alpha_dims": [4, 5], "alpha": 0.3, "covariance_rate": "max"},
 }
 
 
@@ -457,3 +467,47 @@ def test_recall_cache_follows_every_update() -> None:
         changed += not np.array_equal(first, fresh.recall(X[:3, :4]))
     assert changed > 30  # most updates move the recalled values, so a stale cache would show
     assert m.n_pruned_ > 0 and m.n_created_ > m.n_components_
+
+
+def _half_missing_regression(seed: int = 0, n: int = 5000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows [s (4), y_0, y_1] with y_a linear in s and only one y observed per row (the Q-learning pattern)."""
+    rng = np.random.default_rng(seed)
+    W = np.array([[1.0, -2.0, 0.5, 3.0], [-1.0, 2.0, -0.5, -3.0]])
+    S = rng.normal(size=(n, 4))
+    rows = np.full((n, 6), np.nan)
+    rows[:, :4] = S
+    taken = rng.integers(2, size=n)
+    rows[np.arange(n), 4 + taken] = (S @ W.T + 10.0 + rng.normal(scale=0.1, size=(n, 2)))[np.arange(n), taken]
+    test_s = rng.normal(size=(200, 4))
+    return rows, test_s, test_s @ W.T + 10.0
+
+
+@pytest.mark.parametrize(
+    ("options", "max_rmse"),
+    [
+        ({"missing_covariance": "impute"}, 0.35),
+        ({"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.01, "covariance_rate": "max"}, 0.35),
+    ],
+)
+def test_imputation_recovers_the_regression_of_missing_targets(options: dict, max_rmse: float) -> None:
+    """Targets observed half the time: "impute" keeps both regressions (target std ~3.8)."""
+    rows, test_s, truth = _half_missing_regression()
+    m = IGMN(6, np.r_[np.full(4, 2.0), 10.0, 10.0], beta=1e-9, max_components=1, **options).partial_fit(rows)
+    rmse = np.sqrt(np.mean((m.recall(test_s) - truth) ** 2, axis=0))
+    assert np.all(rmse < max_rmse), rmse
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"missing_covariance": "keep"},
+        {"missing_covariance": "mean"},
+        {"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.1, "covariance_rate": "per_dim"},
+    ],
+)
+def test_rules_that_lose_the_regression_of_missing_targets(options: dict) -> None:
+    """Why "impute" and covariance_rate="max" exist: these rules shrink the regression (RMSE > 0.45)."""
+    rows, test_s, truth = _half_missing_regression()
+    m = IGMN(6, np.r_[np.full(4, 2.0), 10.0, 10.0], beta=1e-9, max_components=1, **options).partial_fit(rows)
+    rmse = np.sqrt(np.mean((m.recall(test_s) - truth) ** 2, axis=0))
+    assert np.any(rmse > 0.45), rmse
