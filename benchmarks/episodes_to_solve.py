@@ -1,0 +1,395 @@
+"""Episodes to solve: Q-IGMN against SB3's DQN and PPO, same env ids, same seeds, one run.
+
+Q-IGMN is configured by ``zoo_configs/qigmn.yml``; DQN and PPO by the tuned
+hyperparameters shipped in the installed rl_zoo3 package (CartPole-v0 has no
+zoo entry for them: their CartPole-v1 entry is used).  Every run is built by
+rl_zoo3's ``ExperimentManager`` (its env wrappers, normalization, schedules)
+and trained for its zoo ``n_timesteps``, stopping early once solved or after
+``--max-episodes`` episodes.  Every training episode's return is recorded
+(exploration included) and scored with Gym's episodes-before-solve
+(``sb3_qigmn.evaluation.episodes_before_solve``); an unsolved run is censored
+at the first window start it never reached (``episodes - 100 + 1``), never dropped.
+
+    python benchmarks/episodes_to_solve.py --envs CartPole-v1 --algos qigmn dqn ppo --seeds 100-109 --workers 2
+    python benchmarks/episodes_to_solve.py --report-only --tag main    # rebuild docs/ from saved runs
+
+Per-run records go to ``benchmarks/results/<tag>/``; the report to
+``docs/results.md`` and ``docs/img/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from argparse import Namespace
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+WINDOW = 100
+# No rl_zoo3 entry exists for these: borrow the entry of the same task's other version.
+ZOO_FALLBACK = {"CartPole-v0": "CartPole-v1"}
+
+
+def parse_seeds(tokens: list[str]) -> list[int]:
+    """``["100-104", "7"]`` -> ``[100, 101, 102, 103, 104, 7]``."""
+    seeds: list[int] = []
+    for token in tokens:
+        if "-" in token:
+            lo, hi = token.split("-")
+            seeds.extend(range(int(lo), int(hi) + 1))
+        else:
+            seeds.append(int(token))
+    return seeds
+
+
+# ---------------------------------------------------------------------------
+# One run
+# ---------------------------------------------------------------------------
+def _config_file(algo: str, env_id: str, workdir: Path, qigmn_config: Path) -> Path:
+    """The zoo YAML to read for (algo, env): ours for qigmn, the installed zoo's otherwise."""
+    import yaml
+
+    if algo == "qigmn":
+        return qigmn_config
+    import rl_zoo3
+
+    zoo = yaml.safe_load((Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml").read_text())
+    entry = zoo.get(env_id) or zoo.get(ZOO_FALLBACK.get(env_id, ""))
+    if entry is None:
+        raise KeyError(f"rl_zoo3 has no {algo} hyperparameters for {env_id}")
+    path = workdir / f"{algo}.yml"
+    path.write_text(yaml.safe_dump({env_id: entry}))
+    return path
+
+
+def run_one(
+    algo: str,
+    env_id: str,
+    seed: int,
+    max_episodes: int,
+    stop_when_solved: bool,
+    qigmn_config: str,
+    hyperparams: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Train one (algo, env, seed) through rl_zoo3's ExperimentManager and record its episodes."""
+    import torch as th
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_before_solve
+    from sb3_qigmn.zoo import register
+
+    th.set_num_threads(1)
+    register()
+    threshold = SOLVE_THRESHOLDS[env_id]
+    with tempfile.TemporaryDirectory() as tmp:
+        workdir = Path(tmp)
+        config = _config_file(algo, env_id, workdir, Path(qigmn_config))
+        exp = ExperimentManager(
+            Namespace(),
+            algo,
+            env_id,
+            str(workdir / "logs"),
+            eval_freq=-1,
+            hyperparams=dict(hyperparams or {}),
+            seed=seed,
+            verbose=0,
+            config=str(config),
+            device="cpu",
+            uuid_str=f"_{uuid.uuid4()}",
+        )
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):  # the zoo prints its hyperparameters
+            model, saved_hyperparams = exp.setup_experiment()
+        recorder = EpisodeRecorder(max_episodes, threshold, WINDOW, stop_when_solved)
+        model.learn(exp.n_timesteps, callback=recorder, log_interval=None)
+        model.env.close()
+    log = recorder.log
+    solved_at = episodes_before_solve(log.returns, threshold, WINDOW)
+    total_seconds = log.seconds[-1] if log.seconds else 0.0
+    total_steps = int(model.num_timesteps)
+    return {
+        "algo": algo,
+        "env": env_id,
+        "seed": seed,
+        "threshold": threshold,
+        "budget_steps": int(exp.n_timesteps),
+        "max_episodes": max_episodes,
+        "episodes": len(log.returns),
+        "solved_at": solved_at,
+        "steps_to_solve": log.steps[solved_at - 1] if solved_at else (0 if solved_at == 0 else None),
+        "seconds_to_solve": log.seconds[solved_at - 1] if solved_at else (0.0 if solved_at == 0 else None),
+        "total_steps": total_steps,
+        "total_seconds": total_seconds,
+        "steps_per_second": total_steps / total_seconds if total_seconds > 0 else None,
+        "hyperparams": {k: str(v) for k, v in saved_hyperparams.items()},
+        **log.as_dict(),
+    }
+
+
+def _run_to_file(job: dict[str, Any], path: Path) -> dict[str, Any]:
+    result = run_one(**job)
+    path.write_text(json.dumps(result))
+    return result
+
+
+# ---------------------------------------------------------------------------
+# Aggregation and report
+# ---------------------------------------------------------------------------
+def censored_score(run: dict[str, Any]) -> float:
+    """Episodes before solve; an unsolved run counts as the first window start it never reached."""
+    if run["solved_at"] is not None:
+        return float(run["solved_at"])
+    return float(max(run["episodes"] - WINDOW + 1, 0))
+
+
+def summarize(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
+    """Median, IQM with a 95% stratified-bootstrap CI (rliable), fraction solved, speed."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    scores = np.array([censored_score(r) for r in runs])
+    solved = np.array([r["solved_at"] is not None for r in runs])
+    point, ci = rly.get_interval_estimates(
+        {"x": scores[:, None]}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps
+    )
+    steps = [r["steps_to_solve"] for r in runs if r["steps_to_solve"] is not None]
+    secs = [r["seconds_to_solve"] for r in runs if r["seconds_to_solve"] is not None]
+    total_steps = sum(r["total_steps"] for r in runs)
+    total_secs = sum(r["total_seconds"] for r in runs)
+    return {
+        "n": len(runs),
+        "solved": int(solved.sum()),
+        "median": float(np.median(scores)),
+        "iqm": float(point["x"][0]),
+        "iqm_ci": (float(ci["x"][0][0]), float(ci["x"][1][0])),
+        "all_solved": bool(solved.all()),
+        "median_steps": float(np.median(steps)) if steps and solved.all() else None,
+        "median_seconds": float(np.median(secs)) if secs and solved.all() else None,
+        "steps_per_second": total_steps / total_secs if total_secs > 0 else float("nan"),
+        "seeds": sorted(r["seed"] for r in runs),
+    }
+
+
+def _running_mean_curves(runs: list[dict[str, Any]], length: int) -> np.ndarray:
+    """(n_runs, length) 100-episode running mean of the training return; a run that
+    stopped (solved) holds its last value."""
+    curves = np.full((len(runs), length), np.nan)
+    for i, run in enumerate(runs):
+        r = np.asarray(run["returns"], dtype=float)
+        if r.size == 0:
+            continue
+        csum = np.cumsum(np.r_[0.0, r])
+        idx = np.arange(1, r.size + 1)
+        mean = (csum[idx] - csum[np.maximum(idx - WINDOW, 0)]) / np.minimum(idx, WINDOW)
+        n = min(length, r.size)
+        curves[i, :n] = mean[:n]
+        curves[i, n:] = mean[n - 1]
+    return curves
+
+
+def plot_env(env_id: str, by_algo: dict[str, list[dict[str, Any]]], img_dir: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    img_dir.mkdir(parents=True, exist_ok=True)
+    length = max(len(r["returns"]) for runs in by_algo.values() for r in runs)
+    threshold = next(iter(by_algo.values()))[0]["threshold"]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    rng = np.random.default_rng(0)
+    for algo, runs in sorted(by_algo.items()):
+        curves = _running_mean_curves(runs, length)
+        mean = np.nanmean(curves, axis=0)
+        boot = np.nanmean(curves[rng.integers(len(runs), size=(1000, len(runs)))], axis=1)
+        lo, hi = np.nanpercentile(boot, [2.5, 97.5], axis=0)
+        x = np.arange(1, length + 1)
+        ax.plot(x, mean, label=f"{algo} ({len(runs)} seeds)")
+        ax.fill_between(x, lo, hi, alpha=0.2)
+    ax.axhline(threshold, color="k", ls="--", lw=0.8, label=f"threshold {threshold:g}")
+    ax.set(xlabel="training episode", ylabel="mean return of the last 100 episodes", title=env_id)
+    ax.set_xscale("log")
+    ax.legend(fontsize=8)
+    curve_path = img_dir / f"curves_{env_id}.png"
+    fig.tight_layout()
+    fig.savefig(curve_path, dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for algo, runs in sorted(by_algo.items()):
+        solved = np.sort([r["solved_at"] for r in runs if r["solved_at"] is not None])
+        taus = np.r_[0, solved, length]
+        frac = np.r_[0, np.arange(1, solved.size + 1), solved.size] / len(runs)
+        ax.step(taus, frac, where="post", label=algo)
+    ax.set(xlabel="episodes before solve (tau)", ylabel="fraction of seeds solved by tau", title=env_id, ylim=(0, 1.05))
+    ax.set_xscale("symlog")
+    ax.legend(fontsize=8)
+    profile_path = img_dir / f"profile_{env_id}.png"
+    fig.tight_layout()
+    fig.savefig(profile_path, dpi=110)
+    plt.close(fig)
+    return [curve_path.name, profile_path.name]
+
+
+def machine_description() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return (
+        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, torch {torch.__version__}, "
+        f"stable-baselines3 {stable_baselines3.__version__}, gymnasium {gymnasium.__version__}, numpy {np.__version__}"
+    )
+
+
+def _fmt(x: float | None, digits: int = 0) -> str:
+    return "-" if x is None else f"{x:,.{digits}f}"
+
+
+def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: Path) -> str:
+    """Markdown table (and plots) of every (env, algo)."""
+    by_env: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for run in runs:
+        by_env.setdefault(run["env"], {}).setdefault(run["algo"], []).append(run)
+    lines = [
+        "# Episodes to solve: Q-IGMN vs DQN vs PPO",
+        "",
+        "Generated by `benchmarks/episodes_to_solve.py`; do not edit by hand. Command:",
+        "",
+        f"    {command}",
+        "",
+        f"Machine: {machine_description()}.",
+        "",
+        "Score: Gym's episodes-before-solve (index of the first episode of the first 100-episode window whose",
+        "mean training return reaches the threshold; every training episode counts, exploration included).",
+        "Unsolved runs are censored at the first window start they never reached and are included in the",
+        "median and IQM (a `>` marks a statistic that includes censored runs). IQM with a 95% stratified-",
+        "bootstrap CI (rliable). Steps and seconds to solve are medians of the training done before the solving",
+        "window, shown only when every seed solved. Steps/s: total training steps over total training seconds.",
+        "Budgets: each algorithm's zoo `n_timesteps`, and at most `max_episodes` episodes.",
+        "",
+        "| env (threshold) | algo | solved | median | IQM [95% CI] | steps to solve | seconds to solve | steps/s |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    images: list[str] = []
+    for env_id in sorted(by_env):
+        for algo in sorted(by_env[env_id]):
+            group = by_env[env_id][algo]
+            s = summarize(group)
+            mark = "" if s["all_solved"] else ">"
+            lo, hi = s["iqm_ci"]
+            lines.append(
+                f"| {env_id} ({group[0]['threshold']:g}) | {algo} | {s['solved']}/{s['n']} | {mark}{s['median']:.0f} "
+                f"| {mark}{s['iqm']:.1f} [{lo:.1f}, {hi:.1f}] | {_fmt(s['median_steps'])} "
+                f"| {_fmt(s['median_seconds'], 1)} | {s['steps_per_second']:,.0f} |"
+            )
+        images += plot_env(env_id, by_env[env_id], img_dir)
+    lines += ["", "Budgets and seeds per row:", ""]
+    for env_id in sorted(by_env):
+        for algo in sorted(by_env[env_id]):
+            group = by_env[env_id][algo]
+            seeds = sorted(r["seed"] for r in group)
+            lines.append(
+                f"- {env_id} / {algo}: seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), budget {group[0]['budget_steps']:,} "
+                f"steps / {group[0]['max_episodes']} episodes; episodes run: "
+                + ", ".join(str(r["episodes"]) for r in sorted(group, key=lambda r: r["seed"]))
+            )
+    lines += ["", "## Plots", ""]
+    rel = os.path.relpath(img_dir, out.parent)
+    lines += [f"![{name}]({rel}/{name})" for name in images]
+    text = "\n".join(lines) + "\n"
+    out.write_text(text)
+    return text
+
+
+# ---------------------------------------------------------------------------
+# CLI
+# ---------------------------------------------------------------------------
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--envs", nargs="+", default=["CartPole-v1", "CartPole-v0", "MountainCar-v0", "Acrobot-v1"])
+    parser.add_argument("--algos", nargs="+", default=["qigmn", "dqn", "ppo"])
+    parser.add_argument("--seeds", nargs="+", default=["100-109"], help="e.g. 100-109 or 1 2 3")
+    parser.add_argument("--env-seeds", nargs="+", default=[], metavar="ENV=SEEDS", help="per-env seeds, e.g. Acrobot-v1=100-104")
+    parser.add_argument("--max-episodes", type=int, default=1000)
+    parser.add_argument("--no-stop-when-solved", action="store_true", help="train to the budget even once solved")
+    parser.add_argument("--workers", type=int, default=1, help="parallel processes, one per (algo, env, seed)")
+    parser.add_argument("--tag", default="main", help="results go to benchmarks/results/<tag>/")
+    parser.add_argument("--config", default=str(ROOT / "zoo_configs" / "qigmn.yml"), help="Q-IGMN zoo config")
+    parser.add_argument("--report", default=str(ROOT / "docs" / "results.md"))
+    parser.add_argument("--force", action="store_true", help="rerun runs whose record exists")
+    parser.add_argument("--report-only", action="store_true", help="only rebuild the report from saved runs")
+    args = parser.parse_args()
+
+    out_dir = ROOT / "benchmarks" / "results" / args.tag
+    out_dir.mkdir(parents=True, exist_ok=True)
+    env_seeds = {e: parse_seeds([s]) for e, s in (item.split("=") for item in args.env_seeds)}
+    jobs: list[tuple[dict[str, Any], Path]] = []
+    for env_id in args.envs:
+        for algo in args.algos:
+            for seed in env_seeds.get(env_id, parse_seeds(args.seeds)):
+                path = out_dir / f"{algo}_{env_id}_{seed}.json"
+                if args.report_only or (path.exists() and not args.force):
+                    continue
+                job = {
+                    "algo": algo,
+                    "env_id": env_id,
+                    "seed": seed,
+                    "max_episodes": args.max_episodes,
+                    "stop_when_solved": not args.no_stop_when_solved,
+                    "qigmn_config": args.config,
+                }
+                jobs.append((job, path))
+    start = time.time()
+    if jobs:
+        print(f"{len(jobs)} runs, {args.workers} worker(s)", flush=True)
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futures = {pool.submit(_run_to_file, job, path): job for job, path in jobs}
+            for done, future in enumerate(as_completed(futures), 1):
+                job = futures[future]
+                try:
+                    r = future.result()
+                except Exception as exc:  # report, keep the other runs going
+                    print(f"[{done}/{len(jobs)}] {job['algo']} {job['env_id']} seed {job['seed']}: FAILED {exc!r}", flush=True)
+                    continue
+                status = f"solved at {r['solved_at']}" if r["solved_at"] is not None else "not solved"
+                print(
+                    f"[{done}/{len(jobs)}] {r['algo']:>5} {r['env']:<15} seed {r['seed']:>4}: {status:<16} "
+                    f"{r['episodes']:>5} episodes {r['total_steps']:>7} steps {r['total_seconds']:7.1f} s "
+                    f"({time.time() - start:.0f} s elapsed)",
+                    flush=True,
+                )
+    wanted = {(a, e) for a in args.algos for e in args.envs}
+    runs = [json.loads(p.read_text()) for p in sorted(out_dir.glob("*.json"))]
+    runs = [r for r in runs if (r["algo"], r["env"]) in wanted]
+    if not runs:
+        sys.exit("no runs recorded")
+    command = "python " + " ".join([os.path.relpath(sys.argv[0], ROOT), *sys.argv[1:]])
+    report = Path(args.report)
+    text = write_report(runs, command, report, report.parent / "img")
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
