@@ -331,7 +331,9 @@ def main() -> None:
     parser.add_argument("--envs", nargs="+", default=["CartPole-v1", "CartPole-v0", "MountainCar-v0", "Acrobot-v1"])
     parser.add_argument("--algos", nargs="+", default=["qigmn", "dqn", "ppo"])
     parser.add_argument("--seeds", nargs="+", default=["100-109"], help="e.g. 100-109 or 1 2 3")
-    parser.add_argument("--env-seeds", nargs="+", default=[], metavar="ENV=SEEDS", help="per-env seeds, e.g. Acrobot-v1=100-104")
+    parser.add_argument(
+        "--env-seeds", nargs="+", default=[], metavar="ENV=SEEDS", help="per-env seeds, e.g. Acrobot-v1=100-104"
+    )
     parser.add_argument("--max-episodes", type=int, default=1000)
     parser.add_argument("--no-stop-when-solved", action="store_true", help="train to the budget even once solved")
     parser.add_argument("--workers", type=int, default=1, help="parallel processes, one per (algo, env, seed)")
@@ -371,7 +373,10 @@ def main() -> None:
                 try:
                     r = future.result()
                 except Exception as exc:  # report, keep the other runs going
-                    print(f"[{done}/{len(jobs)}] {job['algo']} {job['env_id']} seed {job['seed']}: FAILED {exc!r}", flush=True)
+                    print(
+                        f"[{done}/{len(jobs)}] {job['algo']} {job['env_id']} seed {job['seed']}: FAILED {exc!r}",
+                        flush=True,
+                    )
                     continue
                 status = f"solved at {r['solved_at']}" if r["solved_at"] is not None else "not solved"
                 print(

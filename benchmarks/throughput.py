@@ -1,0 +1,56 @@
+"""Training throughput on CartPole-v1: QIGMN (defaults) beside SB3's DQN and PPO defaults, one core.
+
+Each algorithm is built with its library defaults (``QIGMN("CartPole-v1")``,
+``DQN("MlpPolicy", "CartPole-v1")``, ``PPO("MlpPolicy", "CartPole-v1")``) and
+trained for the same number of env steps in this process; the script prints
+env steps per second of ``learn()`` and the ratio to QIGMN, then evaluates the
+QIGMN model greedily over 20 episodes.
+
+    python benchmarks/throughput.py            # 20,000 steps each
+    python benchmarks/throughput.py --steps 5000
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch as th
+from stable_baselines3 import DQN, PPO
+from stable_baselines3.common.evaluation import evaluate_policy
+
+from sb3_qigmn import QIGMN
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+
+    rates: dict[str, float] = {}
+    models = {}
+    for name, make in [
+        ("QIGMN", lambda: QIGMN("CartPole-v1", seed=args.seed)),
+        ("DQN", lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
+        ("PPO", lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
+    ]:
+        model = make()
+        start = time.perf_counter()
+        model.learn(args.steps)
+        rates[name] = model.num_timesteps / (time.perf_counter() - start)
+        models[name] = model
+        print(f"{name:>5}: {rates[name]:8,.0f} env steps/s  ({model.num_timesteps} steps)", flush=True)
+    for name in ("DQN", "PPO"):
+        print(f"QIGMN / {name}: {rates['QIGMN'] / rates[name]:.2f}x")
+    qigmn = models["QIGMN"]
+    mean, std = evaluate_policy(qigmn, qigmn.get_env(), n_eval_episodes=20, deterministic=True)
+    print(
+        f'QIGMN("CartPole-v1", seed={args.seed}).learn({args.steps}): greedy evaluation over 20 episodes '
+        f"{mean:.1f} +/- {std:.1f}, {qigmn.igmn.n_components_} components"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,208 @@
+"""rl-baselines3-zoo integration and the episodes-before-solve metric (issue 4, acceptance 2)."""
+
+from __future__ import annotations
+
+import os
+from argparse import Namespace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sb3_qigmn import QIGMN
+from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_before_solve
+from sb3_qigmn.zoo import DEFAULT_CONFIG, convert_qigmn_params, main, register, sample_qigmn_params
+
+CONFIG = yaml.safe_load(DEFAULT_CONFIG.read_text())
+
+
+# ---------------------------------------------------------------------------
+# episodes_before_solve, against hand-computed cases
+# ---------------------------------------------------------------------------
+def test_solved_from_the_first_window() -> None:
+    assert episodes_before_solve([200.0] * 100, 195.0) == 0
+
+
+def test_solved_later() -> None:
+    returns = [0.0] * 30 + [200.0] * 100
+    # window starting at i has mean (100 - (30 - i)) * 200 / 100 for i <= 30: first >= 195 at i = 28 (196)
+    assert episodes_before_solve(returns, 195.0) == 28
+
+
+def test_solved_exactly_at_the_threshold() -> None:
+    returns = [195.0] * 100
+    assert episodes_before_solve(returns, 195.0) == 0
+    assert episodes_before_solve(np.r_[np.full(50, 190.0), np.full(50, 200.0)], 195.0) == 0  # mean exactly 195
+
+
+def test_never_solved() -> None:
+    assert episodes_before_solve([194.0] * 500, 195.0) is None
+
+
+def test_fewer_episodes_than_the_window() -> None:
+    assert episodes_before_solve([500.0] * 99, 195.0) is None
+    assert episodes_before_solve([], 195.0) is None
+
+
+def test_negative_thresholds_and_other_windows() -> None:
+    returns = [-200.0] * 10 + [-90.0] * 10
+    assert episodes_before_solve(returns, -100.0, window=5) == 10
+    # window 9..18 holds one -200 and nine -90: mean -101, not enough for -100; window 10..19 is all -90
+    assert episodes_before_solve(returns, -100.0, window=10) == 10
+    assert episodes_before_solve(returns, -101.0, window=10) == 9
+
+
+def test_recorder_stops_at_the_episode_budget_and_when_solved() -> None:
+    model = QIGMN("CartPole-v1", seed=0)
+    budget = EpisodeRecorder(max_episodes=7)
+    model.learn(10_000, callback=budget)
+    assert len(budget.log.returns) == 7 and budget.log.steps[-1] == model.num_timesteps
+    assert budget.log.returns == [float(x) for x in budget.log.lengths]  # CartPole: return = length
+    solved = EpisodeRecorder(threshold=1.0, window=5, stop_when_solved=True)
+    model.learn(10_000, callback=solved)
+    assert len(solved.log.returns) == 5 and episodes_before_solve(solved.log.returns, 1.0, 5) == 0
+
+
+# ---------------------------------------------------------------------------
+# Configs and launcher
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("env_id", ["CartPole-v0", "CartPole-v1", "MountainCar-v0", "Acrobot-v1"])
+def test_config_builds_a_model_for_every_env(env_id: str, tmp_path: Path) -> None:
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    register()
+    assert CONFIG[env_id]["policy"] == "IGMNPolicy" and CONFIG[env_id]["n_timesteps"] > 0
+    assert env_id in SOLVE_THRESHOLDS
+    exp = ExperimentManager(
+        Namespace(), "qigmn", env_id, str(tmp_path), eval_freq=-1, seed=0, verbose=0, config=str(DEFAULT_CONFIG)
+    )
+    model, saved = exp.setup_experiment()
+    assert isinstance(model, QIGMN)
+    for key, value in CONFIG[env_id].items():
+        if key not in ("n_timesteps", "policy", "n_envs", "env_kwargs", "learning_rate", "igmn_kwargs"):
+            assert getattr(model, key) == value, key
+    model.learn(300)
+
+
+def test_launcher_train_enjoy_and_zoo_algorithms(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    main(
+        [
+            "train",
+            "--algo",
+            "qigmn",
+            "--env",
+            "CartPole-v1",
+            "-n",
+            "400",
+            "-f",
+            "logs",
+            "--eval-freq",
+            "-1",
+            "--seed",
+            "0",
+        ]
+    )
+    saved = tmp_path / "logs" / "qigmn" / "CartPole-v1_1" / "CartPole-v1.zip"
+    assert saved.exists()
+    config = yaml.load((saved.parent / "CartPole-v1" / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
+    assert dict(config)["beta"] == CONFIG["CartPole-v1"]["beta"]  # read from our packaged config by default
+    loaded = QIGMN.load(saved)
+    assert loaded.igmn.n_updates_ + loaded.igmn.n_created_ > 0
+    main(["enjoy", "--algo", "qigmn", "--env", "CartPole-v1", "-f", "logs", "--no-render", "-n", "50"])
+    main(["train", "--algo", "ppo", "--env", "CartPole-v1", "-n", "256", "-f", "logs", "--eval-freq", "-1"])
+    assert (tmp_path / "logs" / "ppo" / "CartPole-v1_1" / "CartPole-v1.zip").exists()
+
+
+def test_launcher_honours_a_custom_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    custom = dict(CONFIG["CartPole-v1"], beta=0.0123)
+    (tmp_path / "mine.yml").write_text(yaml.safe_dump({"CartPole-v1": custom}))
+    main(
+        [
+            "train",
+            "--algo",
+            "qigmn",
+            "--env",
+            "CartPole-v1",
+            "-n",
+            "200",
+            "-f",
+            "logs",
+            "--eval-freq",
+            "-1",
+            "-conf",
+            "mine.yml",
+        ]
+    )
+    config = yaml.load(
+        (tmp_path / "logs" / "qigmn" / "CartPole-v1_1" / "CartPole-v1" / "config.yml").read_text(),
+        Loader=yaml.UnsafeLoader,
+    )
+    assert dict(config)["beta"] == 0.0123
+
+
+def test_optimize_with_shared_storage(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import optuna
+
+    monkeypatch.chdir(tmp_path)
+    args = [
+        "train",
+        "--algo",
+        "qigmn",
+        "--env",
+        "CartPole-v1",
+        "-n",
+        "600",
+        "-f",
+        "logs",
+        "-optimize",
+        "--n-trials",
+        "1",
+        "--storage",
+        "study.log",
+        "--study-name",
+        "s",
+        "--eval-episodes",
+        "2",
+        "--n-evaluations",
+        "1",
+        "--no-optim-plots",
+    ]
+    main([*args, "--seed", "1"])
+    main([*args, "--seed", "2"])  # a second worker joins the same study
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend("study.log"))
+    study = optuna.load_study(study_name="s", storage=storage)
+    assert len(study.trials) == 2 and all(t.state.name == "COMPLETE" for t in study.trials)
+
+
+def test_sampler_output_builds_a_model() -> None:
+    import optuna
+
+    trial = optuna.trial.FixedTrial(
+        {
+            "one_minus_gamma": 0.01,
+            "learning_rate": 0.05,
+            "beta": 0.01,
+            "delta": 0.3,
+            "q_std_ini": 20.0,
+            "exploration_initial_eps": 0.1,
+            "exploration_final_eps": 0.0,
+            "exploration_fraction": 0.1,
+            "novelty": "state",
+            "covariance_update": "exact",
+            "q_init": 10.0,
+            "buffer_size": 500,
+        }
+    )
+    params = sample_qigmn_params(trial, 2, 1, {})
+    assert params["gamma"] == pytest.approx(0.99) and params["igmn_kwargs"]["covariance_update"] == "exact"
+    QIGMN("CartPole-v1", **params).learn(200)
+    assert convert_qigmn_params({"one_minus_gamma": 0.02})["gamma"] == pytest.approx(0.98)
+
+
+def test_console_script_is_declared() -> None:
+    pyproject = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    assert 'sb3-qigmn = "sb3_qigmn.zoo:main"' in pyproject
+    assert os.path.exists(DEFAULT_CONFIG)
