@@ -23,7 +23,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -310,10 +309,10 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
         for algo in sorted(by_env[env_id]):
             group = by_env[env_id][algo]
             seeds = sorted(r["seed"] for r in group)
+            budget = f"budget {group[0]['budget_steps']:,} steps / {group[0]['max_episodes']} episodes"
+            episodes = ", ".join(str(r["episodes"]) for r in sorted(group, key=lambda r: r["seed"]))
             lines.append(
-                f"- {env_id} / {algo}: seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), budget {group[0]['budget_steps']:,} "
-                f"steps / {group[0]['max_episodes']} episodes; episodes run: "
-                + ", ".join(str(r["episodes"]) for r in sorted(group, key=lambda r: r["seed"]))
+                f"- {env_id} / {algo}: seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), {budget}; episodes run: {episodes}"
             )
     lines += ["", "## Plots", ""]
     rel = os.path.relpath(img_dir, out.parent)
