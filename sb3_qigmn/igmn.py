@@ -75,10 +75,13 @@ Three covariance rules:
   ``e~ = [e_o, e_m]``, and ``Lam e~ = [Sigma_oo^-1 e_o, 0]``, so it stays one
   exact rank-one step.  The missing entry's mean moves only by ``w e_m``,
   which leaves its conditional prediction given the observed entries
-  unchanged: the unobserved value itself exerts no pull.  Unlike "keep" and
+  unchanged: the unobserved value itself exerts no pull.  The E-step's
+  covariance term ``w (1 - w) Cov(x_m | x_o)`` (with ``Cov = Lam_mm^-1``) is
+  added on the missing block by a Woodbury step of size m, so the conditional
+  variance of a missing entry does not collapse (without it, two Q-values
+  imputed from each other become perfectly correlated).  Unlike "keep" and
   "mean", this preserves the regression of a missing entry on the observed
-  ones (measured in ``tests/test_igmn.py``); its conditional variance shrinks
-  by ``(1 - w)`` per missing update (the E-step's covariance term is omitted).
+  ones (measured in ``tests/test_igmn.py``).
 
 A new component created from a vector with missing entries takes, for those
 entries, the model's conditional mean given the observed ones (``mean_ini``
@@ -92,8 +95,11 @@ while a positive-definite increment can only add ``sqrt(w_i w_j)`` of
 ``e_i e_j`` (Cauchy-Schwarz): with ``w_state = 1/sp -> 0`` the
 state/Q cross-covariance, hence the regression of Q on the state, fades like
 ``sqrt(w_state / alpha)``.  ``covariance_rate="max"`` updates the covariance at
-the largest rate among the observed dims (one exact rank-one step) while each
-mean keeps its own rate, which keeps the cross-covariance alive.
+the largest rate among the dims (one exact rank-one step) while each mean keeps
+its own rate, which keeps the cross-covariance alive; ``"min"`` does the same at
+the smallest rate: the covariance (hence the regression slope and the state
+representation) is then a long-run average while a fast alpha moves only the
+Q means, as in a table of values with a shared slope.
 """
 
 from __future__ import annotations
@@ -111,7 +117,7 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 
 CovarianceUpdate = Literal["igmn", "exact"]
 MissingCovariance = Literal["keep", "mean", "impute"]
-CovarianceRate = Literal["per_dim", "max"]
+CovarianceRate = Literal["per_dim", "max", "min"]
 
 
 # --------------------------------------------------------------------------
@@ -192,7 +198,7 @@ def _marginal_mahalanobis(
     precisions: np.ndarray,
     log_det: np.ndarray,
     keep: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Squared Mahalanobis distance (eq. 1) and log|C| of the marginal over ``keep``.
 
     The marginal of dims ``o`` has precision ``Lam_oo - Lam_om Lam_mm^-1 Lam_mo``
@@ -219,6 +225,8 @@ def _marginal_mahalanobis(
         ``e~``: ``diff`` on ``keep``, the conditional expectation ``e_m`` elsewhere.
     lam_imputed : ndarray of shape (K, D)
         ``Lam e~``, equal to ``[Sigma_oo^-1 e_o, 0]``.
+    cond_cov : ndarray of shape (K, m, m)
+        ``Cov(x_m | x_o) = Lam_mm^-1`` of the dropped block.
     """
     drop = ~keep
     e = np.where(keep, diff, 0.0)
@@ -233,7 +241,7 @@ def _marginal_mahalanobis(
     lam_imputed = lam_e - _matvec(precisions[:, :, drop], z)
     lam_imputed[:, drop] = 0.0  # exactly zero in exact arithmetic
     # Rounding in the Schur complement can give -1e-16 for a point at the mean.
-    return np.maximum(d2, 0.0), log_det_marginal, imputed, lam_imputed
+    return np.maximum(d2, 0.0), log_det_marginal, imputed, lam_imputed, lam_dd_inv
 
 
 def _log_posteriors(d2: np.ndarray, log_det: np.ndarray, n_dims: int, sp: np.ndarray) -> np.ndarray:
@@ -385,6 +393,49 @@ def _update_precisions(
         + (z[:, :, None] * z[:, None, :]) / (1.0 - r)[:, None, None]
     )
     return core / (s[:, :, None] * s[:, None, :]), log_det + np.log1p(q) + np.log1p(-r), clipped
+
+
+def _add_conditional_block(
+    precisions: np.ndarray,
+    log_det: np.ndarray,
+    drop: np.ndarray,
+    lam_dd: np.ndarray,
+    coef: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Add ``G = D Sigma D`` on the dropped block of each covariance, in precision form (Woodbury).
+
+    This is the E-step term of online EM with missing data: the expected outer
+    product of the deviation is ``e~ e~^T + [0, 0; 0, Cov(x_m | x_o)]``, and
+    ``Cov(x_m | x_o) = Sigma = Lam_mm^-1`` of the precision *before* the update.
+    With ``D = diag(sqrt(coef))`` and the m x m inner ``N = Lam_mm + D P_mm D``::
+
+        P_new = P - (P[:, m] D) N^-1 (D P[m, :]),    log|C_new| = log|C| + log|N| - log|Lam_mm|
+
+    (the Woodbury identity with ``G^-1 + P_mm = D^-1 N D^-1``; valid for ``coef = 0``).
+
+    Parameters
+    ----------
+    precisions : ndarray of shape (K, D, D)
+        The precision ``P`` to add to (possibly already rescaled).
+    log_det : ndarray of shape (K,)
+    drop : ndarray of bool, shape (D,)
+        The m missing dims.
+    lam_dd : ndarray of shape (K, m, m)
+        ``Lam_mm`` of the precision before the update (so ``Sigma = lam_dd^-1``).
+    coef : ndarray of shape (K, m)
+        Per-dim weights of the block, ``w (1 - w)``.
+
+    Returns
+    -------
+    precisions, log_det
+    """
+    d = np.sqrt(coef)
+    dd = d[:, :, None] * d[:, None, :]
+    inner_inv, inner_log_det = _inv_and_log_det(lam_dd + precisions[:, drop][:, :, drop] * dd)
+    p_m_d = precisions[:, :, drop] * d[:, None, :]  # P[:, m] D, shape (K, D, m)
+    correction = np.matmul(np.matmul(p_m_d, inner_inv), np.swapaxes(p_m_d, 1, 2))
+    correction = 0.5 * (correction + np.swapaxes(correction, 1, 2))  # exact symmetry
+    return precisions - correction, log_det + inner_log_det - _inv_and_log_det(lam_dd)[1]
 
 
 def _apply_variance_floor(
@@ -576,15 +627,15 @@ class IGMN:
     min_shrink : float, default=0.1
         PD rule: lower bound in (0, 1) of the IGMN downdate factor, i.e. the
         fraction of variance a single update may leave along its worst direction.
-    variance_floor : float, default=1e-10
+    variance_floor : float, default=1e-8
         Conditional variance of dim ``i`` never falls below
         ``variance_floor * sigma_ini_i**2``.
     missing_covariance : {"keep", "mean", "impute"}, default="keep"
         Covariance rule for missing (NaN) entries; see the module docstring.
-    covariance_rate : {"per_dim", "max"}, default="per_dim"
+    covariance_rate : {"per_dim", "max", "min"}, default="per_dim"
         With ``alpha_dims``: scale the covariance per dimension (cross terms
-        by the geometric mean), or update it at the largest observed rate
-        (see "Mixed rates" in the module docstring).
+        by the geometric mean), or update it at the largest / smallest of the
+        dims' rates while each mean keeps its own rate (see "Mixed rates").
     mean_ini : float or array-like of shape (dim,), default=0.0
         Value of entries no component informs: missing entries of a new
         component when the model is empty, and ``recall`` of an empty model.
@@ -608,9 +659,10 @@ class IGMN:
     priors_ : ndarray of shape (K,)
         ``sp_ / sp_.sum()`` (eq. 13).
     n_components_ : int
-    n_created_, n_pruned_, n_updates_, n_pd_clipped_ : int
-        Counters: components created and pruned, update steps, and component
-        updates whose downdate the PD rule shortened.
+    n_created_, n_pruned_, n_updates_, n_pd_clipped_, n_rejected_ : int
+        Counters: components created and pruned, update steps, component
+        updates whose downdate the PD rule shortened, and component updates
+        rejected as non-finite (overflowing data).
     """
 
     def __init__(
@@ -624,7 +676,7 @@ class IGMN:
         alpha: float = 0.1,
         covariance_update: CovarianceUpdate = "igmn",
         min_shrink: float = 0.1,
-        variance_floor: float = 1e-10,
+        variance_floor: float = 1e-8,
         missing_covariance: MissingCovariance = "keep",
         covariance_rate: CovarianceRate = "per_dim",
         mean_ini: float | Sequence[float] | np.ndarray = 0.0,
@@ -657,6 +709,7 @@ class IGMN:
         self.n_pruned_ = 0
         self.n_updates_ = 0
         self.n_pd_clipped_ = 0
+        self.n_rejected_ = 0
         self._recall_cache: tuple | None = None
 
     # ------------------------------------------------------------------ checks
@@ -680,8 +733,8 @@ class IGMN:
             raise ValueError(f"covariance_update must be 'igmn' or 'exact', got {self.covariance_update!r}")
         if self.missing_covariance not in ("keep", "mean", "impute"):
             raise ValueError(f"missing_covariance must be 'keep', 'mean' or 'impute', got {self.missing_covariance!r}")
-        if self.covariance_rate not in ("per_dim", "max"):
-            raise ValueError(f"covariance_rate must be 'per_dim' or 'max', got {self.covariance_rate!r}")
+        if self.covariance_rate not in ("per_dim", "max", "min"):
+            raise ValueError(f"covariance_rate must be 'per_dim', 'max' or 'min', got {self.covariance_rate!r}")
         if not 0.0 < self.min_shrink < 1.0:
             raise ValueError(f"min_shrink must be in (0, 1), got {self.min_shrink!r}")
         if not 0.0 < self.variance_floor < 1.0:
@@ -837,7 +890,7 @@ class IGMN:
         n_in = self._prefix_split(missing)
         lam_diff = None
         if self.missing_covariance == "impute":
-            d2, log_det_o, diff, lam_diff = _marginal_mahalanobis(
+            d2, log_det_o, diff, lam_diff, _ = _marginal_mahalanobis(
                 diff, self.precisions_, self.log_det_covariances_, observed
             )
             d2_in = None
@@ -921,11 +974,15 @@ class IGMN:
         sp = self.sp_ + post  # eq. 5
         rate = self._rates(post, sp)
         mean_rate = rate
-        if missing is not None and self.missing_covariance != "impute":
+        impute = missing is not None and self.missing_covariance == "impute"
+        if missing is not None and not impute:
             mean_rate = rate.copy()
             mean_rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
-        common = self._alpha_mask is None or self.covariance_rate == "max"
-        w_cov = rate.max(axis=1) if self._alpha_mask is not None else rate[:, 0]
+        common = self._alpha_mask is None or self.covariance_rate != "per_dim"
+        if self._alpha_mask is None:
+            w_cov = rate[:, 0]
+        else:
+            w_cov = rate.max(axis=1) if self.covariance_rate == "max" else rate.min(axis=1)
         if common and lam_diff is not None and d2 is not None:
             prec, log_det, clipped = _update_precisions_uniform(
                 self.precisions_,
@@ -936,28 +993,55 @@ class IGMN:
                 self.covariance_update,
                 self.min_shrink,
             )
+            if impute:
+                # E-step term w (1 - w) Cov(x_m | x_o).  Lam e~ is zero on the missing block, so the
+                # block and the rank-one term do not interact: add the block correction to the result.
+                assert missing is not None
+                scaled = self.precisions_ / (1.0 - w_cov)[:, None, None]
+                coef = np.repeat((w_cov * (1.0 - w_cov))[:, None], int(missing.sum()), axis=1)
+                lam_mm = self.precisions_[:, missing][:, :, missing]
+                blocked, blocked_log_det = _add_conditional_block(scaled, log_det, missing, lam_mm, coef)
+                prec = prec - (scaled - blocked)
+                log_det = blocked_log_det
         else:
             cov_rate = np.repeat(w_cov[:, None], self.dim, axis=1) if common else rate
             decay = cov_rate
             if missing is not None and self.missing_covariance == "keep":
                 decay = cov_rate.copy()
                 decay[:, missing] = 0.0
+            precisions, log_det = self.precisions_, self.log_det_covariances_
+            if impute:
+                assert missing is not None
+                s_ = np.sqrt(1.0 - decay)
+                precisions = precisions / (s_[:, :, None] * s_[:, None, :])  # S C S first
+                log_det = log_det + np.log(1.0 - decay).sum(1)
+                lam_mm = self.precisions_[:, missing][:, :, missing]
+                block_rate = cov_rate[:, missing]
+                precisions, log_det = _add_conditional_block(
+                    precisions, log_det, missing, lam_mm, block_rate * (1.0 - block_rate)
+                )
+                decay = np.zeros_like(decay)  # already applied
             prec, log_det, clipped = _update_precisions(
-                self.precisions_,
-                self.log_det_covariances_,
-                diff,
-                cov_rate,
-                decay,
-                self.covariance_update,
-                self.min_shrink,
+                precisions, log_det, diff, cov_rate, decay, self.covariance_update, self.min_shrink
             )
         self._commit_update(mean_rate * diff, prec, log_det, sp, clipped)
 
     def _commit_update(
         self, delta_mu: np.ndarray, prec: np.ndarray, log_det: np.ndarray, sp: np.ndarray, clipped: np.ndarray
     ) -> None:
-        """Apply the variance floor, then store the new parameters (eqs. 4, 9)."""
+        """Apply the variance floor, then store the new parameters (eqs. 4, 9).
+
+        Last-resort guard: a component whose new parameters are not finite (only
+        reachable with overflowing data) keeps its old ones, counted in
+        ``n_rejected_``, so nothing non-finite is ever stored.
+        """
         prec, log_det = _apply_variance_floor(prec, log_det, self._max_precision)
+        finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
+        if not finite.all():
+            prec = np.where(finite[:, None, None], prec, self.precisions_)
+            log_det = np.where(finite, log_det, self.log_det_covariances_)
+            delta_mu = np.where(finite[:, None], delta_mu, 0.0)
+            self.n_rejected_ += int((~finite).sum())
         self.means_ = self.means_ + delta_mu  # eqs. 8, 9
         self.precisions_ = prec
         self.log_det_covariances_ = log_det

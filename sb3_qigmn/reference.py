@@ -32,7 +32,7 @@ class NaiveIGMN:
         alpha: float = 0.1,
         covariance_update: str = "igmn",
         min_shrink: float = 0.1,
-        variance_floor: float = 1e-10,
+        variance_floor: float = 1e-8,
         missing_covariance: str = "keep",
         covariance_rate: str = "per_dim",
         mean_ini: float | np.ndarray = 0.0,
@@ -127,11 +127,22 @@ class NaiveIGMN:
         cov_rate = rate.copy()
         if not self.alpha_mask.any() or self.covariance_rate == "max":
             cov_rate[:] = rate.max(axis=1, keepdims=True)
+        elif self.covariance_rate == "min":
+            cov_rate[:] = rate.min(axis=1, keepdims=True)
         decay = cov_rate.copy()
         if self.missing_covariance == "keep":
             decay[:, miss] = 0.0
         s = np.sqrt(1 - decay)
         c = self.covariances_ * s[:, :, None] * s[:, None, :]
+        if self.missing_covariance == "impute" and miss.any():
+            # E-step term: + D Cov(x_m | x_o) D on the missing block, Cov from covariance blocks
+            c_mm = self.covariances_[:, miss][:, :, miss]
+            c_mo = self.covariances_[:, miss][:, :, o]
+            c_oo = self.covariances_[:, o][:, :, o]
+            cond = c_mm - c_mo @ np.linalg.inv(c_oo) @ np.swapaxes(c_mo, 1, 2)
+            d = np.sqrt(cov_rate[:, miss] * (1 - cov_rate[:, miss]))
+            idx = np.flatnonzero(miss)
+            c[:, idx[:, None], idx[None, :]] += d[:, :, None] * cond * d[:, None, :]
         if self.covariance_update == "igmn":
             a = np.sqrt(cov_rate) * (1 - cov_rate) * e
             b = cov_rate * e

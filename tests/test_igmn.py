@@ -32,6 +32,7 @@ OPTION_SETS = {
         "covariance_update": "exact",
     },
     "alpha-max": {"alpha_dims": [4, 5], "alpha": 0.3, "covariance_rate": "max"},
+    "impute-alpha-min": {"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.3, "covariance_rate": "min"},
 }
 
 
@@ -335,7 +336,7 @@ def test_hundred_thousand_updates_stay_spd(rule: str) -> None:
     _assert_spd(m.precisions_)
     assert np.all(np.isfinite(m.log_det_covariances_))
     # The variance floor is what holds the collapsing dims: precision bounded by 1/(floor * sigma^2).
-    assert np.einsum("kii->ki", m.precisions_).max() <= 1.0 / (1e-10 * 1e-12) * (1 + 1e-9)
+    assert np.einsum("kii->ki", m.precisions_).max() <= 1.0 / (m.variance_floor * 1e-12) * (1 + 1e-9)
 
 
 # ---------------------------------------------------------------------------
