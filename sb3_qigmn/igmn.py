@@ -47,7 +47,10 @@ downdate factor ``1 - b^T (S C S + a a^T)^-1 b`` reaches 0 (``d2 >= 4`` at
 this factor is at least ``min_shrink``; the factor is exactly the ratio by
 which the downdate shrinks the variance along its worst direction, so no
 direction shrinks by more than ``min_shrink`` in one step and the matrix stays
-symmetric positive definite.
+symmetric positive definite.  That holds in exact arithmetic; against rounding
+at extreme condition numbers (diverging data), ``check_pd`` Cholesky-checks
+each update and repairs a failing component (its eigenvalues clipped to at
+least 1e-12 of the largest).
 
 Variance floor
 --------------
@@ -462,6 +465,40 @@ def _apply_variance_floor(
     return precisions * (d[:, :, None] * d[:, None, :]), log_det - 2.0 * np.log(d).sum(1)
 
 
+def _repair_indefinite(precisions: np.ndarray, log_det: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rounding guard: restore positive definiteness of components that lost it.
+
+    The update rules keep every precision positive definite in exact
+    arithmetic; only rounding at condition numbers near 1e14 (diverging data)
+    can break that.  A batched Cholesky factorisation detects it; a failing
+    component gets its eigenvalues clipped to at least 1e-12 of its largest,
+    and its log-determinant is recomputed from them.
+
+    Parameters
+    ----------
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+
+    Returns
+    -------
+    precisions, log_det, repaired : repaired is a bool mask of shape (K,)
+    """
+    try:
+        np.linalg.cholesky(precisions)
+        return precisions, log_det, np.zeros(len(log_det), dtype=bool)
+    except np.linalg.LinAlgError:
+        pass
+    eigval, eigvec = np.linalg.eigh(precisions)
+    floor = np.maximum(eigval[:, -1:], 1e-300) * 1e-12
+    bad = (eigval <= floor).any(axis=1)
+    clipped = np.maximum(eigval, floor)
+    rebuilt = np.matmul(eigvec * clipped[:, None, :], np.swapaxes(eigvec, 1, 2))
+    rebuilt = 0.5 * (rebuilt + np.swapaxes(rebuilt, 1, 2))
+    precisions = np.where(bad[:, None, None], rebuilt, precisions)
+    log_det = np.where(bad, -np.log(clipped).sum(axis=1), log_det)
+    return precisions, log_det, bad
+
+
 def _conditional_terms(
     means: np.ndarray,
     precisions: np.ndarray,
@@ -614,6 +651,11 @@ class IGMN:
         ``chi2.ppf(1 - beta, df)``, ``df`` the number of observed novelty dims.
     novelty_dims : sequence of int, optional
         Dims that enter the novelty test (their marginal).  Default: all.
+    posterior_dims : sequence of int, optional
+        Dims whose (observed) marginal gives the posteriors of an update.
+        Default: all observed dims (the paper).  Passing the input dims makes
+        learning gate on the inputs as recall does (a mixture of experts), so
+        a target never chooses which component learns it.
     alpha_dims : sequence of int, optional
         Dims learned at the fixed rate ``w = p(j|x) * alpha`` instead of
         ``p(j|x) / sp_j`` (the paper's separate rate for the Q-values).
@@ -642,6 +684,12 @@ class IGMN:
     max_components : int, optional
         Cap on the number of components; at the cap a novel point updates
         the existing components instead of creating one.
+    check_pd : bool, default=True
+        Rounding guard: Cholesky-check every updated precision (one batched
+        LAPACK call, O(K D^3 / 3)) and repair a component that rounding made
+        indefinite (eigenvalues clipped to >= 1e-12 of the largest).  The
+        update rules keep the matrices positive definite in exact arithmetic;
+        turn this off for the pure O(K D^2) update at high dimension.
     v_min, sp_min : float, optional
         Pruning (Algorithm 1 of the IGMN papers): after an update, components
         with age ``v > v_min`` and ``sp < sp_min`` are removed.  Off unless
@@ -659,10 +707,11 @@ class IGMN:
     priors_ : ndarray of shape (K,)
         ``sp_ / sp_.sum()`` (eq. 13).
     n_components_ : int
-    n_created_, n_pruned_, n_updates_, n_pd_clipped_, n_rejected_ : int
+    n_created_, n_pruned_, n_updates_, n_pd_clipped_, n_rejected_, n_repaired_ : int
         Counters: components created and pruned, update steps, component
-        updates whose downdate the PD rule shortened, and component updates
-        rejected as non-finite (overflowing data).
+        updates whose downdate the PD rule shortened, component updates
+        rejected as non-finite (overflowing data), and components repaired by
+        the rounding guard.
     """
 
     def __init__(
@@ -672,6 +721,7 @@ class IGMN:
         beta: float = 0.1,
         *,
         novelty_dims: Sequence[int] | np.ndarray | None = None,
+        posterior_dims: Sequence[int] | np.ndarray | None = None,
         alpha_dims: Sequence[int] | np.ndarray | None = None,
         alpha: float = 0.1,
         covariance_update: CovarianceUpdate = "igmn",
@@ -683,11 +733,13 @@ class IGMN:
         max_components: int | None = None,
         v_min: float | None = None,
         sp_min: float | None = None,
+        check_pd: bool = True,
     ) -> None:
         self.dim = dim
         self.sigma_ini = sigma_ini
         self.beta = beta
         self.novelty_dims = novelty_dims
+        self.posterior_dims = posterior_dims
         self.alpha_dims = alpha_dims
         self.alpha = alpha
         self.covariance_update = covariance_update
@@ -699,6 +751,7 @@ class IGMN:
         self.max_components = max_components
         self.v_min = v_min
         self.sp_min = sp_min
+        self.check_pd = check_pd
         self._check_parameters()
         self.means_ = np.empty((0, dim))
         self.precisions_ = np.empty((0, dim, dim))
@@ -710,6 +763,7 @@ class IGMN:
         self.n_updates_ = 0
         self.n_pd_clipped_ = 0
         self.n_rejected_ = 0
+        self.n_repaired_ = 0
         self._recall_cache: tuple | None = None
 
     # ------------------------------------------------------------------ checks
@@ -755,6 +809,9 @@ class IGMN:
         self._novelty_mask = _as_index_mask(self.novelty_dims, dim, "novelty_dims")
         if self._novelty_mask is not None and not self._novelty_mask.any():
             raise ValueError("novelty_dims must name at least one dimension")
+        self._posterior_mask = _as_index_mask(self.posterior_dims, dim, "posterior_dims")
+        if self._posterior_mask is not None and not self._posterior_mask.any():
+            raise ValueError("posterior_dims must name at least one dimension")
         alpha_mask = _as_index_mask(self.alpha_dims, dim, "alpha_dims")
         self._alpha_mask = alpha_mask if alpha_mask is not None and alpha_mask.any() else None
         self._sigma2 = np.array(sigma, dtype=float) ** 2
@@ -862,60 +919,75 @@ class IGMN:
         x : ndarray of shape (dim,)
         missing : ndarray of bool, shape (dim,)
         """
-        if not missing.any():
-            if self.n_components_ == 0:
-                self._create(x, None)
-                return
-            diff = x - self.means_  # eq. 6
-            d2, lam_e = _mahalanobis(diff, self.precisions_)  # eq. 1
-            if self._novelty_mask is None:
-                d2_nov, df = d2, self.dim
-            else:
-                d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, self._novelty_mask)[0]
-                df = int(self._novelty_mask.sum())
-            if self._is_novel(d2_nov, df):
-                self._create(x, None)
-                return
-            self._update(diff, self._posteriors(d2, self.log_det_covariances_, self.dim), None, lam_e, d2)
-            self._prune()
-            return
         if self.n_components_ == 0:
-            self._create(x, missing)
+            self._create(x, missing if missing.any() else None)
             return
+        has_missing = bool(missing.any())
         observed = ~missing
-        diff = np.where(observed, x, 0.0) - self.means_
-        diff[:, missing] = 0.0  # an unobserved entry has no error of its own
-        n_obs = int(observed.sum())
-        nov = self._novelty_mask
-        n_in = self._prefix_split(missing)
-        lam_diff = None
-        if self.missing_covariance == "impute":
-            d2, log_det_o, diff, lam_diff, _ = _marginal_mahalanobis(
+        if has_missing:
+            diff = np.where(observed, x, 0.0) - self.means_
+            diff[:, missing] = 0.0  # an unobserved entry has no error of its own
+        else:
+            diff = x - self.means_  # eq. 6
+        # Quantities of the observed marginal that the update itself needs (eq. 1).
+        lam_diff = d2_obs = log_det_obs = None
+        if not has_missing:
+            d2_obs, lam_diff = _mahalanobis(diff, self.precisions_)
+            log_det_obs = self.log_det_covariances_
+        elif self.missing_covariance == "impute":
+            d2_obs, log_det_obs, diff, lam_diff, _ = _marginal_mahalanobis(
                 diff, self.precisions_, self.log_det_covariances_, observed
             )
-            d2_in = None
-        elif n_in is not None and (nov is None or (nov[:n_in].all() and not nov[n_in:].any())):
-            # Fast route: missing entries all in the target block of a prefix split.
-            d2, log_det_o, d2_in = _marginal_from_terms(x, missing, self._recall_terms(n_in), n_in)
-        else:
-            d2, log_det_o = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, observed)[:2]
-            d2_in = None
-        nov_keep = observed if nov is None else nov & observed
+        known = {observed.tobytes(): (d2_obs, log_det_obs)} if d2_obs is not None else {}
+
+        nov_keep = observed if self._novelty_mask is None else self._novelty_mask & observed
         df = int(nov_keep.sum())
-        if df == 0:
-            d2_nov = np.zeros_like(d2)  # no observed novelty dim: nothing to be novel in
-        elif nov is None:
-            d2_nov = d2
-        elif d2_in is not None:
-            d2_nov = d2_in
-        else:
-            d2_nov = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, nov_keep)[0]
-        if self._is_novel(d2_nov, df):
-            self._create(x, missing)
+        d2_nov = self._distance(x, diff, missing, nov_keep, known)[0] if df else None
+        if d2_nov is not None and self._is_novel(d2_nov, df):
+            self._create(x, missing if has_missing else None)
             return
-        post = self._posteriors(d2, log_det_o, n_obs)
-        self._update(diff, post, missing, lam_diff, d2 if lam_diff is not None else None)
+        post_keep = observed if self._posterior_mask is None else self._posterior_mask & observed
+        if not post_keep.any():
+            post_keep = observed
+        d2_p, log_det_p = self._distance(x, diff, missing, post_keep, known)
+        post = self._posteriors(d2_p, log_det_p, int(post_keep.sum()))
+        self._update(diff, post, missing if has_missing else None, lam_diff, d2_obs if lam_diff is not None else None)
         self._prune()
+
+    def _distance(
+        self,
+        x: np.ndarray,
+        diff: np.ndarray,
+        missing: np.ndarray,
+        keep: np.ndarray,
+        known: dict[bytes, tuple],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Squared Mahalanobis distance and log|C| of the marginal over ``keep`` (observed dims).
+
+        Picks the cheapest exact route: an already computed result, the cached
+        recall terms when ``keep`` is a prefix or when every missing entry lies
+        in the target block of the cached prefix, else the Schur complement.
+
+        Returns
+        -------
+        d2, log_det : ndarrays of shape (K,)
+        """
+        key = keep.tobytes()
+        if key in known:
+            return known[key]
+        n = int(np.argmin(keep)) if not keep.all() else self.dim
+        if n < self.dim and n > 0 and not keep[n:].any():  # keep is the prefix [:n]
+            mu_i, _, prec_i, log_det_i, _, _ = self._recall_terms(n)
+            diff_i = x[:n] - mu_i
+            result = (np.maximum((_matvec(prec_i, diff_i) * diff_i).sum(1), 0.0), log_det_i)
+        else:
+            n_in = self._prefix_split(missing) if missing.any() else None
+            if n_in is not None and np.array_equal(keep, ~missing):
+                result = _marginal_from_terms(x, missing, self._recall_terms(n_in), n_in)[:2]
+            else:
+                result = _marginal_mahalanobis(diff, self.precisions_, self.log_det_covariances_, keep)[:2]
+        known[key] = result
+        return result
 
     def _prefix_split(self, missing: np.ndarray) -> int | None:
         """An ``n_in`` with no missing entry in ``[:n_in]``, preferring the one recall last used.
@@ -1037,6 +1109,9 @@ class IGMN:
         """
         prec, log_det = _apply_variance_floor(prec, log_det, self._max_precision)
         finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
+        if self.check_pd and finite.all():
+            prec, log_det, repaired = _repair_indefinite(prec, log_det)
+            self.n_repaired_ += int(repaired.sum())
         if not finite.all():
             prec = np.where(finite[:, None, None], prec, self.precisions_)
             log_det = np.where(finite, log_det, self.log_det_covariances_)

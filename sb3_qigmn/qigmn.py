@@ -94,6 +94,9 @@ class QIGMN(OffPolicyAlgorithm):
         mountain-car variant); if False every dim uses the IGMN rate p/sp.
     :param novelty: ``"all"`` observed dims (paper) or ``"state"`` dims only
         enter the component-creation test.
+    :param posterior: the posteriors of an update come from ``"all"`` observed
+        dims (paper) or from the ``"state"`` only, as in recall (then a target
+        never picks which component learns it).
     :param max_components: cap on the number of components (None: no cap).
     :param v_min: pruning age (with ``sp_min``); None disables pruning (paper: no pruning in RL).
     :param sp_min: pruning posterior-sum threshold.
@@ -102,6 +105,10 @@ class QIGMN(OffPolicyAlgorithm):
         and the IGMN is no longer updated (alpha and creation at 0). None: off.
     :param freeze_window: number of training episodes in that mean.
     :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
+    :param q_clip: ``(low, high)`` bounds for the Q-learning targets, e.g.
+        ``(r_min / (1 - gamma), r_max / (1 - gamma))``: guards against the
+        divergence of Q-learning with function approximation (extrapolated
+        Q-values feeding back into their own targets). None: no clipping.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options
         (``covariance_update``, ``min_shrink``, ``missing_covariance``, ``variance_floor``).
     :param stats_window_size: window of the rollout/* logging means.
@@ -136,12 +143,14 @@ class QIGMN(OffPolicyAlgorithm):
         q_std_ini: float = 10.0,
         separate_q_rate: bool = True,
         novelty: Literal["all", "state"] = "all",
+        posterior: Literal["all", "state"] = "all",
         max_components: int | None = None,
         v_min: float | None = None,
         sp_min: float | None = None,
         freeze_threshold: float | None = None,
         freeze_window: int = 100,
         replay_order: ReplayOrder = "lifo",
+        q_clip: Sequence[float] | None = None,
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -194,12 +203,14 @@ class QIGMN(OffPolicyAlgorithm):
         self.q_std_ini = q_std_ini
         self.separate_q_rate = separate_q_rate
         self.novelty = novelty
+        self.posterior = posterior
         self.max_components = max_components
         self.v_min = v_min
         self.sp_min = sp_min
         self.freeze_threshold = freeze_threshold
         self.freeze_window = freeze_window
         self.replay_order = replay_order
+        self.q_clip = None if q_clip is None else (float(q_clip[0]), float(q_clip[1]))
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
         self.frozen_ = False
@@ -225,8 +236,12 @@ class QIGMN(OffPolicyAlgorithm):
             "buffer_size": isinstance(params["buffer_size"], (int, np.integer)) and params["buffer_size"] >= 1,
             "freeze_window": isinstance(params["freeze_window"], (int, np.integer)) and params["freeze_window"] >= 1,
             "novelty": params["novelty"] in ("all", "state"),
+            "posterior": params["posterior"] in ("all", "state"),
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
         }
+        q_clip = params["q_clip"]
+        if q_clip is not None:
+            checks["q_clip"] = len(q_clip) == 2 and bool(np.all(np.isfinite(q_clip))) and q_clip[0] < q_clip[1]
         lr = params["learning_rate"]
         if not callable(lr):
             checks["learning_rate"] = 0.0 <= lr < 1.0
@@ -269,6 +284,7 @@ class QIGMN(OffPolicyAlgorithm):
             sigma_ini,
             self.beta,
             novelty_dims=np.arange(state_dim) if self.novelty == "state" else None,
+            posterior_dims=np.arange(state_dim) if self.posterior == "state" else None,
             alpha_dims=q_dims if self.separate_q_rate else None,
             alpha=float(self.lr_schedule(1.0)) if self.separate_q_rate else 0.1,
             mean_ini=np.concatenate([np.zeros(state_dim), np.full(n_actions, self.q_init)]),
@@ -390,6 +406,8 @@ class QIGMN(OffPolicyAlgorithm):
         for i in range(n):
             # States were checked finite when stored; only the target can still go bad (diverging Q).
             target = float(rewards[i] + discount[i] * recall(next_states[i], state_dim, check_input=False).max())
+            if self.q_clip is not None:
+                target = min(max(target, self.q_clip[0]), self.q_clip[1])
             if not math.isfinite(target):
                 raise ValueError(f"non-finite Q-learning target {target} at step {self.num_timesteps}: Q diverged")
             targets[i] = x[i, state_dim + actions[i]] = target

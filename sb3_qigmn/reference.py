@@ -28,6 +28,7 @@ class NaiveIGMN:
         beta: float = 0.1,
         *,
         novelty_dims: np.ndarray | list[int] | None = None,
+        posterior_dims: np.ndarray | list[int] | None = None,
         alpha_dims: np.ndarray | list[int] | None = None,
         alpha: float = 0.1,
         covariance_update: str = "igmn",
@@ -43,6 +44,10 @@ class NaiveIGMN:
         self.beta = beta
         self.novelty = np.zeros(dim, bool)
         self.novelty[np.arange(dim) if novelty_dims is None else np.asarray(novelty_dims, int)] = True
+        self.posterior = np.ones(dim, bool)
+        if posterior_dims is not None:
+            self.posterior = np.zeros(dim, bool)
+            self.posterior[np.asarray(posterior_dims, int)] = True
         self.alpha_mask = np.zeros(dim, bool)
         if alpha_dims is not None:
             self.alpha_mask[np.asarray(alpha_dims, int)] = True
@@ -110,7 +115,8 @@ class NaiveIGMN:
         if nov.any() and not capped and np.all(d2 >= chi2.ppf(1 - self.beta, nov.sum())):
             self._create(x, miss)
             return
-        p = self.posteriors(x)
+        gate = np.where(self.posterior & o, x, np.nan) if (self.posterior & o).any() else x
+        p = self.posteriors(gate)
         sp = self.sp_ + p
         rate = np.repeat((p / sp)[:, None], self.dim, axis=1)
         rate[:, self.alpha_mask] = (p * self.alpha)[:, None]

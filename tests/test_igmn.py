@@ -33,6 +33,15 @@ OPTION_SETS = {
     },
     "alpha-max": {"alpha_dims": [4, 5], "alpha": 0.3, "covariance_rate": "max"},
     "impute-alpha-min": {"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.3, "covariance_rate": "min"},
+    "q-learning": {
+        "missing_covariance": "impute",
+        "alpha_dims": [4, 5],
+        "alpha": 0.3,
+        "covariance_rate": "min",
+        "novelty_dims": [0, 1, 2, 3],
+        "posterior_dims": [0, 1, 2, 3],
+    },
+    "posterior-subset": {"posterior_dims": [1, 2, 5]},
 }
 
 
@@ -512,3 +521,33 @@ def test_rules_that_lose_the_regression_of_missing_targets(options: dict) -> Non
     m = IGMN(6, np.r_[np.full(4, 2.0), 10.0, 10.0], beta=1e-9, max_components=1, **options).partial_fit(rows)
     rmse = np.sqrt(np.mean((m.recall(test_s) - truth) ** 2, axis=0))
     assert np.any(rmse > 0.45), rmse
+
+
+def test_rounding_guard_repairs_an_indefinite_precision() -> None:
+    """Rounding at cond ~1e14 can leave an eigenvalue below zero; the guard restores PD and log|C|."""
+    from sb3_qigmn.igmn import _repair_indefinite
+
+    rng = np.random.default_rng(0)
+    Q = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    good = Q @ np.diag([1.0, 2.0, 3.0, 4.0]) @ Q.T
+    bad = Q @ np.diag([-1e-12, 2.0, 3.0, 4.0]) @ Q.T
+    prec = np.stack([good, bad])
+    log_det = np.array([-np.log(24.0), 0.0])
+    fixed, fixed_log_det, repaired = _repair_indefinite(prec, log_det)
+    assert repaired.tolist() == [False, True]
+    np.testing.assert_array_equal(fixed[0], good)
+    np.linalg.cholesky(fixed)
+    # the rule: eigenvalues clipped to >= 1e-12 of the largest (4), log|C| = -sum log(eigenvalues)
+    np.testing.assert_allclose(np.linalg.eigvalsh(fixed[1])[1:], [2.0, 3.0, 4.0], rtol=1e-9)
+    np.testing.assert_allclose(fixed_log_det, [-np.log(24.0), -np.log(4e-12 * 24.0)], rtol=1e-9)
+
+
+def test_learn_repairs_a_component_that_rounding_broke() -> None:
+    m = IGMN(4, 1.0, beta=1e-6)
+    m.partial_fit(np.random.default_rng(0).normal(size=(50, 4)))
+    Q = np.linalg.qr(np.random.default_rng(1).normal(size=(4, 4)))[0]
+    m.precisions_ = (Q @ np.diag([-1e-13, 1.0, 1.0, 1.0]) @ Q.T)[None]  # as if rounding had broken it
+    m.learn(np.zeros(4))
+    assert m.n_repaired_ == 1
+    _assert_spd(m.precisions_)
+    assert np.all(np.isfinite(m.recall(np.zeros((3, 2)))))
