@@ -109,8 +109,9 @@ class QIGMN(OffPolicyAlgorithm):
         ``(r_min / (1 - gamma), r_max / (1 - gamma))``: guards against the
         divergence of Q-learning with function approximation (extrapolated
         Q-values feeding back into their own targets). None: no clipping.
-    :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options
-        (``covariance_update``, ``min_shrink``, ``missing_covariance``, ``variance_floor``).
+    :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
+        ``min_shrink``, ``variance_floor``, and ``missing_covariance`` / ``covariance_rate``, which
+        default here to ``"impute"`` / ``"min"``: see docs/design.md).
     :param stats_window_size: window of the rollout/* logging means.
     :param tensorboard_log: the log location for tensorboard (if None, no logging).
     :param policy_kwargs: extra arguments for the policy (it takes none of its own).
@@ -129,21 +130,21 @@ class QIGMN(OffPolicyAlgorithm):
         self,
         policy: str | type[IGMNPolicy] | GymEnv = "IGMNPolicy",
         env: GymEnv | str | None = None,
-        learning_rate: float | Schedule = 0.1,
+        learning_rate: float | Schedule = 0.5,
         buffer_size: int = 500,
         gamma: float = 0.99,
         exploration_fraction: float = 0.1,
-        exploration_initial_eps: float = 0.3,
+        exploration_initial_eps: float = 0.1,
         exploration_final_eps: float = 0.0,
-        beta: float = 0.1,
-        delta: float = 0.5,
+        beta: float = 0.3,
+        delta: float = 0.05,
         obs_range: Sequence[float] | None = None,
         unbounded_range: float = 2.0,
         q_init: float = 0.0,
         q_std_ini: float = 10.0,
         separate_q_rate: bool = True,
-        novelty: Literal["all", "state"] = "all",
-        posterior: Literal["all", "state"] = "all",
+        novelty: Literal["all", "state"] = "state",
+        posterior: Literal["all", "state"] = "state",
         max_components: int | None = None,
         v_min: float | None = None,
         sp_min: float | None = None,
@@ -291,7 +292,9 @@ class QIGMN(OffPolicyAlgorithm):
             max_components=self.max_components,
             v_min=self.v_min,
             sp_min=self.sp_min,
-            **self.igmn_kwargs,
+            # Q-learning defaults (docs/design.md): online-EM imputation of the untaken actions' Q, and the
+            # covariance at the smaller rate so alpha moves only the Q means; igmn_kwargs overrides them.
+            **{"missing_covariance": "impute", "covariance_rate": "min", **self.igmn_kwargs},
         )
 
     # ----------------------------------------------------------------- acting

@@ -81,7 +81,8 @@ def test_config_builds_a_model_for_every_env(env_id: str, tmp_path: Path) -> Non
     assert isinstance(model, QIGMN)
     for key, value in CONFIG[env_id].items():
         if key not in ("n_timesteps", "policy", "n_envs", "env_kwargs", "learning_rate", "igmn_kwargs"):
-            assert getattr(model, key) == value, key
+            expected = tuple(value) if isinstance(value, list) else value
+            assert getattr(model, key) == expected, key
     model.learn(300)
 
 

@@ -1,54 +1,90 @@
 # Q-IGMN hyperparameters, rl-baselines3-zoo format (one entry per env id).
 # Used by `python -m sb3_qigmn.zoo train --algo qigmn --env <id>` when no -conf is given.
 # Keys other than n_timesteps / policy / n_envs / env_kwargs are QIGMN constructor arguments.
+# Chosen by the sweeps recorded in the issue-5 closing note, on tuning seeds 0-4 (never the
+# reported seeds 100-109 or the ablation seeds 200-209). The rules that mattered most on CartPole:
+# posteriors and novelty on the state, missing Q entries imputed (online EM), covariance at the
+# smaller of the two rates, a fast alpha on the Q means, optimistic q_init and clipped targets.
 CartPole-v1:
   n_timesteps: !!float 1e5
   policy: IGMNPolicy
   buffer_size: 500
   gamma: 0.99
-  learning_rate: 0.1
-  beta: 0.1
-  delta: 0.5
-  q_std_ini: 10.0
-  exploration_initial_eps: 0.3
+  learning_rate: 0.5
+  beta: 0.3
+  delta: 0.05
+  q_init: 100.0
+  q_std_ini: 30.0
+  q_clip: [0.0, 100.0]
+  novelty: state
+  posterior: state
+  exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
-  exploration_fraction: 0.1
+  freeze_threshold: 450.0
+  freeze_window: 3
+  igmn_kwargs:
+    missing_covariance: impute
+    covariance_rate: min
 
 CartPole-v0:
   n_timesteps: !!float 5e4
   policy: IGMNPolicy
   buffer_size: 200
   gamma: 0.99
-  learning_rate: 0.1
-  beta: 0.1
-  delta: 0.5
-  q_std_ini: 10.0
-  exploration_initial_eps: 0.3
+  learning_rate: 0.5
+  beta: 0.3
+  delta: 0.05
+  q_init: 100.0
+  q_std_ini: 30.0
+  q_clip: [0.0, 100.0]
+  novelty: state
+  posterior: state
+  exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
-  exploration_fraction: 0.1
+  freeze_threshold: 195.0
+  freeze_window: 3
+  igmn_kwargs:
+    missing_covariance: impute
+    covariance_rate: min
 
 MountainCar-v0:
   n_timesteps: !!float 1e5
   policy: IGMNPolicy
   buffer_size: 200
   gamma: 0.99
-  learning_rate: 0.1
-  beta: 0.1
-  delta: 0.2
-  q_std_ini: 10.0
-  exploration_initial_eps: 0.3
+  learning_rate: 0.5
+  beta: 0.3
+  delta: 0.1
+  q_init: 0.0
+  q_std_ini: 30.0
+  q_clip: [-100.0, 0.0]
+  novelty: state
+  posterior: state
+  exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
-  exploration_fraction: 0.1
+  freeze_threshold: -110.0
+  freeze_window: 3
+  igmn_kwargs:
+    missing_covariance: impute
+    covariance_rate: min
 
 Acrobot-v1:
   n_timesteps: !!float 1e5
   policy: IGMNPolicy
   buffer_size: 500
   gamma: 0.99
-  learning_rate: 0.1
-  beta: 0.1
-  delta: 0.5
-  q_std_ini: 10.0
-  exploration_initial_eps: 0.3
+  learning_rate: 0.5
+  beta: 0.3
+  delta: 0.1
+  q_init: 0.0
+  q_std_ini: 30.0
+  q_clip: [-100.0, 0.0]
+  novelty: state
+  posterior: state
+  exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
-  exploration_fraction: 0.1
+  freeze_threshold: -100.0
+  freeze_window: 3
+  igmn_kwargs:
+    missing_covariance: impute
+    covariance_rate: min
