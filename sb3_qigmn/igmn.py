@@ -117,6 +117,9 @@ from scipy.stats import chi2
 __all__ = ["IGMN"]
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
+# Components with a smaller posterior are not recomputed by an update (their change is below float64
+# resolution: w <= p, and p ~ exp(-d2 / 2) makes w d2 negligible too).
+_MIN_POSTERIOR = 1e-16
 
 CovarianceUpdate = Literal["igmn", "exact"]
 MissingCovariance = Literal["keep", "mean", "impute"]
@@ -1029,7 +1032,12 @@ class IGMN:
         lam_diff: np.ndarray | None,
         d2: np.ndarray | None,
     ) -> None:
-        """Update every component by its posterior (Algorithm 2), without any inversion.
+        """Update the components by their posteriors (Algorithm 2), without any inversion.
+
+        Only components with ``p(j|x) > 1e-16`` are recomputed: for the others
+        ``w <= p`` and the change ``w d2`` lies below float64 resolution, while
+        ``sp`` and ``v`` still advance for all (eqs. 4, 5).  With many small
+        components this turns the O(K D^2) update into O(k_active D^2) plus copies.
 
         Parameters
         ----------
@@ -1044,6 +1052,45 @@ class IGMN:
             covariance rate they allow the single-outer-product update.
         """
         sp = self.sp_ + post  # eq. 5
+        active = post > _MIN_POSTERIOR
+        idx = None if active.all() else np.flatnonzero(active)
+        if idx is None:
+            changes = self._component_update(
+                self.precisions_, self.log_det_covariances_, diff, post, sp, missing, lam_diff, d2
+            )
+        else:
+            changes = self._component_update(
+                self.precisions_[idx],
+                self.log_det_covariances_[idx],
+                diff[idx],
+                post[idx],
+                sp[idx],
+                missing,
+                None if lam_diff is None else lam_diff[idx],
+                None if d2 is None else d2[idx],
+            )
+        self._commit_update(idx, *changes, sp)
+
+    def _component_update(
+        self,
+        precisions: np.ndarray,
+        log_det: np.ndarray,
+        diff: np.ndarray,
+        post: np.ndarray,
+        sp: np.ndarray,
+        missing: np.ndarray | None,
+        lam_diff: np.ndarray | None,
+        d2: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """New parameters of the k updated components (arrays with leading dim k).
+
+        Returns
+        -------
+        delta_mu : ndarray of shape (k, D)
+        precisions : ndarray of shape (k, D, D)
+        log_det : ndarray of shape (k,)
+        clipped : ndarray of bool, shape (k,)
+        """
         rate = self._rates(post, sp)
         mean_rate = rate
         impute = missing is not None and self.missing_covariance == "impute"
@@ -1056,70 +1103,93 @@ class IGMN:
         else:
             w_cov = rate.max(axis=1) if self.covariance_rate == "max" else rate.min(axis=1)
         if common and lam_diff is not None and d2 is not None:
-            prec, log_det, clipped = _update_precisions_uniform(
-                self.precisions_,
-                self.log_det_covariances_,
-                lam_diff,
-                d2,
-                w_cov,
-                self.covariance_update,
-                self.min_shrink,
+            prec, new_log_det, clipped = _update_precisions_uniform(
+                precisions, log_det, lam_diff, d2, w_cov, self.covariance_update, self.min_shrink
             )
             if impute:
                 # E-step term w (1 - w) Cov(x_m | x_o).  Lam e~ is zero on the missing block, so the
                 # block and the rank-one term do not interact: add the block correction to the result.
                 assert missing is not None
-                scaled = self.precisions_ / (1.0 - w_cov)[:, None, None]
+                scaled = precisions / (1.0 - w_cov)[:, None, None]
                 coef = np.repeat((w_cov * (1.0 - w_cov))[:, None], int(missing.sum()), axis=1)
-                lam_mm = self.precisions_[:, missing][:, :, missing]
-                blocked, blocked_log_det = _add_conditional_block(scaled, log_det, missing, lam_mm, coef)
+                lam_mm = precisions[:, missing][:, :, missing]
+                blocked, new_log_det = _add_conditional_block(scaled, new_log_det, missing, lam_mm, coef)
                 prec = prec - (scaled - blocked)
-                log_det = blocked_log_det
         else:
             cov_rate = np.repeat(w_cov[:, None], self.dim, axis=1) if common else rate
             decay = cov_rate
             if missing is not None and self.missing_covariance == "keep":
                 decay = cov_rate.copy()
                 decay[:, missing] = 0.0
-            precisions, log_det = self.precisions_, self.log_det_covariances_
+            start, start_log_det = precisions, log_det
             if impute:
                 assert missing is not None
                 s_ = np.sqrt(1.0 - decay)
-                precisions = precisions / (s_[:, :, None] * s_[:, None, :])  # S C S first
-                log_det = log_det + np.log(1.0 - decay).sum(1)
-                lam_mm = self.precisions_[:, missing][:, :, missing]
+                start = precisions / (s_[:, :, None] * s_[:, None, :])  # S C S first
+                start_log_det = log_det + np.log(1.0 - decay).sum(1)
+                lam_mm = precisions[:, missing][:, :, missing]
                 block_rate = cov_rate[:, missing]
-                precisions, log_det = _add_conditional_block(
-                    precisions, log_det, missing, lam_mm, block_rate * (1.0 - block_rate)
+                start, start_log_det = _add_conditional_block(
+                    start, start_log_det, missing, lam_mm, block_rate * (1.0 - block_rate)
                 )
                 decay = np.zeros_like(decay)  # already applied
-            prec, log_det, clipped = _update_precisions(
-                precisions, log_det, diff, cov_rate, decay, self.covariance_update, self.min_shrink
+            prec, new_log_det, clipped = _update_precisions(
+                start, start_log_det, diff, cov_rate, decay, self.covariance_update, self.min_shrink
             )
-        self._commit_update(mean_rate * diff, prec, log_det, sp, clipped)
+        return mean_rate * diff, prec, new_log_det, clipped
 
     def _commit_update(
-        self, delta_mu: np.ndarray, prec: np.ndarray, log_det: np.ndarray, sp: np.ndarray, clipped: np.ndarray
+        self,
+        idx: np.ndarray | None,
+        delta_mu: np.ndarray,
+        prec: np.ndarray,
+        log_det: np.ndarray,
+        clipped: np.ndarray,
+        sp: np.ndarray,
     ) -> None:
-        """Apply the variance floor, then store the new parameters (eqs. 4, 9).
+        """Apply the guards, then store the new parameters (eqs. 4, 9) of components ``idx``.
 
-        Last-resort guard: a component whose new parameters are not finite (only
-        reachable with overflowing data) keeps its old ones, counted in
-        ``n_rejected_``, so nothing non-finite is ever stored.
+        ``idx`` None means all components.  Guards: the variance floor; a component
+        whose new parameters are not finite (only reachable with overflowing data)
+        keeps its old ones (``n_rejected_``); the rounding guard (``check_pd``).
+        The parameter arrays are replaced, never written into, and the cached
+        recall terms are patched for the changed components only.
         """
+        old_prec = self.precisions_ if idx is None else self.precisions_[idx]
+        old_log_det = self.log_det_covariances_ if idx is None else self.log_det_covariances_[idx]
         prec, log_det = _apply_variance_floor(prec, log_det, self._max_precision)
         finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
         if self.check_pd and finite.all():
             prec, log_det, repaired = _repair_indefinite(prec, log_det)
             self.n_repaired_ += int(repaired.sum())
         if not finite.all():
-            prec = np.where(finite[:, None, None], prec, self.precisions_)
-            log_det = np.where(finite, log_det, self.log_det_covariances_)
+            prec = np.where(finite[:, None, None], prec, old_prec)
+            log_det = np.where(finite, log_det, old_log_det)
             delta_mu = np.where(finite[:, None], delta_mu, 0.0)
             self.n_rejected_ += int((~finite).sum())
-        self.means_ = self.means_ + delta_mu  # eqs. 8, 9
-        self.precisions_ = prec
-        self.log_det_covariances_ = log_det
+        cache = self._recall_cache
+        fresh = cache is not None and all(
+            a is b for a, b in zip(cache[1:4], (self.means_, self.precisions_, self.log_det_covariances_))
+        )
+        if idx is None:
+            means = self.means_ + delta_mu  # eqs. 8, 9
+            precisions, log_dets = prec, log_det
+        else:
+            means, precisions, log_dets = self.means_.copy(), self.precisions_.copy(), self.log_det_covariances_.copy()
+            means[idx] += delta_mu
+            precisions[idx] = prec
+            log_dets[idx] = log_det
+        if fresh and idx is not None:
+            assert cache is not None
+            n_in = cache[0]
+            sub = _conditional_terms(means[idx], prec, log_det, n_in)
+            patched = []
+            for full, part in zip(cache[4][2:], sub[2:]):  # prec_i, log_det_i, regression, cond_cov
+                full = full.copy()
+                full[idx] = part
+                patched.append(full)
+            self._recall_cache = (n_in, means, precisions, log_dets, (means[:, :n_in], means[:, n_in:], *patched))
+        self.means_, self.precisions_, self.log_det_covariances_ = means, precisions, log_dets
         self.sp_ = sp
         self.v_ = self.v_ + 1.0  # eq. 4
         self.n_updates_ += 1

@@ -551,3 +551,21 @@ def test_learn_repairs_a_component_that_rounding_broke() -> None:
     assert m.n_repaired_ == 1
     _assert_spd(m.precisions_)
     assert np.all(np.isfinite(m.recall(np.zeros((3, 2)))))
+
+
+def test_partial_updates_of_far_components_keep_cache_and_reference_exact() -> None:
+    """Updates skip components with posterior < 1e-16; recall terms are patched, not recomputed."""
+    rng = np.random.default_rng(9)
+    far = np.r_[np.zeros(DIM - 2), 40.0, 40.0]
+    X = np.vstack([rng.normal(size=(5, DIM)), rng.normal(size=(5, DIM)) + far, rng.normal(size=(200, DIM))])
+    fast, naive = IGMN(DIM, 1.5, beta=1e-3), NaiveIGMN(DIM, 1.5, beta=1e-3)
+    for x in X:
+        fast.recall(x[:4])  # keep a fresh cache so the patching path runs
+        fast.learn(x)
+        naive.learn(x)
+        fresh = pickle.loads(pickle.dumps(fast))
+        np.testing.assert_array_equal(fast.recall(X[:6, :4]), fresh.recall(X[:6, :4]))
+    assert fast.n_components_ >= 2
+    assert fast.v_[-1] == naive.v_[-1]  # ages advance for skipped components too
+    np.testing.assert_allclose(fast.precisions_, np.linalg.inv(naive.covariances_), rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(fast.means_, naive.means_, rtol=1e-8, atol=1e-12)
