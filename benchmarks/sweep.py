@@ -1,0 +1,85 @@
+"""Quick tuning sweeps of QIGMN on tuning seeds (never the reported 100-109 or the ablation 200-209).
+
+Each config is a JSON object of QIGMN keyword arguments (``n_timesteps`` optional);
+every (config, seed) trains until ``--max-episodes`` episodes or solved, and the
+script prints, per config, the episodes before solve of each seed and the mean
+training return of its first and last 100 episodes.
+
+    python benchmarks/sweep.py --env CartPole-v1 --seeds 0-2 --max-episodes 200 --workers 2 \\
+        '{"learning_rate": 0.5, "delta": 0.05, "posterior": "state", "q_init": 100, "q_clip": [0, 100]}' \\
+        '{"learning_rate": 0.5, "delta": 0.05, "posterior": "all", "q_init": 100, "q_clip": [0, 100]}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from episodes_to_solve import parse_seeds  # noqa: E402
+
+
+def run(job: tuple[str, dict[str, Any], int, int]) -> dict[str, Any]:
+    env_id, kwargs, seed, max_episodes = job
+    import torch
+
+    from sb3_qigmn import QIGMN
+    from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_before_solve
+
+    torch.set_num_threads(1)
+    threshold = SOLVE_THRESHOLDS[env_id]
+    kwargs = dict(kwargs)
+    steps = int(kwargs.pop("n_timesteps", 200_000))
+    model = QIGMN(env_id, seed=seed, **kwargs)
+    recorder = EpisodeRecorder(max_episodes, threshold, 100, stop_when_solved=True)
+    start = time.perf_counter()
+    model.learn(steps, callback=recorder)
+    returns = recorder.log.returns
+    return {
+        "solved": episodes_before_solve(returns, threshold),
+        "first100": float(np.mean(returns[:100])),
+        "last100": float(np.mean(returns[-100:])),
+        "K": model.igmn.n_components_,
+        "sps": model.num_timesteps / (time.perf_counter() - start),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("configs", nargs="+", help="JSON objects of QIGMN keyword arguments")
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("--seeds", nargs="+", default=["0-2"])
+    parser.add_argument("--max-episodes", type=int, default=200)
+    parser.add_argument("--workers", type=int, default=1)
+    args = parser.parse_args()
+    configs = [json.loads(c) for c in args.configs]
+    seeds = parse_seeds(args.seeds)
+    jobs = [(args.env, c, s, args.max_episodes) for c in configs for s in seeds]
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = list(pool.map(run, jobs))
+    for i, config in enumerate(configs):
+        rs = results[i * len(seeds) : (i + 1) * len(seeds)]
+        print(
+            json.dumps(config),
+            "| solved at",
+            [r["solved"] if r["solved"] is not None else "-" for r in rs],
+            "| first 100",
+            [round(r["first100"]) for r in rs],
+            "| last 100",
+            [round(r["last100"]) for r in rs],
+            "| components",
+            [r["K"] for r in rs],
+            f"| {np.mean([r['sps'] for r in rs]):.0f} steps/s",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
