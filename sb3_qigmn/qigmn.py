@@ -109,6 +109,11 @@ class QIGMN(OffPolicyAlgorithm):
         ``(r_min / (1 - gamma), r_max / (1 - gamma))``: guards against the
         divergence of Q-learning with function approximation (extrapolated
         Q-values feeding back into their own targets). None: no clipping.
+    :param exploration: ``"epsilon"``: epsilon-greedy on the recalled Q-values.
+        ``"thompson"``: act greedily on a sample from the conditional Gaussian of
+        the Q-values given the state (mean and covariance from recall, mixture
+        covariance included), with epsilon-greedy on top; the spread shrinks as
+        the components learn, so exploration fades where the model is sure.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, and ``missing_covariance`` / ``covariance_rate``, which
         default here to ``"impute"`` / ``"min"``: see docs/design.md).
@@ -152,6 +157,7 @@ class QIGMN(OffPolicyAlgorithm):
         freeze_window: int = 100,
         replay_order: ReplayOrder = "lifo",
         q_clip: Sequence[float] | None = None,
+        exploration: Literal["epsilon", "thompson"] = "epsilon",
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -212,6 +218,7 @@ class QIGMN(OffPolicyAlgorithm):
         self.freeze_window = freeze_window
         self.replay_order = replay_order
         self.q_clip = None if q_clip is None else (float(q_clip[0]), float(q_clip[1]))
+        self.exploration = exploration
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
         self.frozen_ = False
@@ -239,6 +246,7 @@ class QIGMN(OffPolicyAlgorithm):
             "novelty": params["novelty"] in ("all", "state"),
             "posterior": params["posterior"] in ("all", "state"),
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
+            "exploration": params["exploration"] in ("epsilon", "thompson"),
         }
         q_clip = params["q_clip"]
         if q_clip is not None:
@@ -305,8 +313,11 @@ class QIGMN(OffPolicyAlgorithm):
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Greedy action (``deterministic=True``) or epsilon-greedy, one coin per env."""
-        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
+        """Greedy action (``deterministic=True``), else Thompson and/or epsilon-greedy, one draw per env."""
+        if not deterministic and self.exploration == "thompson" and not self.frozen_:
+            actions, state = self._thompson_actions(observation), state
+        else:
+            actions, state = self.policy.predict(observation, state, episode_start, deterministic)
         if deterministic or self.exploration_rate <= 0.0:
             return actions, state
         flat = np.atleast_1d(actions).copy()
@@ -314,6 +325,24 @@ class QIGMN(OffPolicyAlgorithm):
         if explore.any():
             flat[explore] = np.random.randint(self.policy.n_actions, size=int(explore.sum()))
         return (flat if np.ndim(actions) else flat[0]), state
+
+    def _thompson_actions(self, observation: np.ndarray) -> np.ndarray:
+        """argmax of one sample of the Q-values from their conditional Gaussian given the state."""
+        assert self.igmn is not None
+        obs = np.asarray(observation)
+        vectorized = obs.ndim > len(self.observation_space.shape)
+        states = obs.reshape(-1, self.policy.state_dim).astype(np.float64)
+        if not np.isfinite(states).all():
+            raise ValueError("observation contains NaN or inf")
+        mean, cov = self.igmn.recall(states, self.policy.state_dim, return_cov=True, check_input=False)
+        # A sample N(mean, cov) per state, through the Cholesky factor (cov is PD; jitter guards rounding).
+        jitter = (
+            1e-9 * np.eye(self.policy.n_actions) * np.maximum(np.trace(cov, axis1=1, axis2=2), 1e-12)[:, None, None]
+        )
+        chol = np.linalg.cholesky(cov + jitter)
+        sample = mean + np.einsum("nij,nj->ni", chol, np.random.standard_normal(mean.shape))
+        actions = np.argmax(sample, axis=1)
+        return actions if vectorized else actions[0]
 
     def _on_step(self) -> None:
         """Update epsilon from its schedule (0 once frozen), as DQN does."""

@@ -404,3 +404,18 @@ def test_buffer_refuses_to_overflow_and_is_never_sampled() -> None:
     with pytest.raises(NotImplementedError):
         buf.sample(1)
     assert list(buf.ready_envs()) == [0] and buf.pop(0).rewards.shape == (2,) and buf.size() == 0
+
+
+def test_thompson_exploration_samples_the_conditional_gaussian() -> None:
+    """P(action 1) equals P(Q1 > Q0) under the recalled N(mean, cov), computed directly."""
+    from scipy.stats import norm
+
+    model = QIGMN("CartPole-v1", seed=0, exploration="thompson", exploration_initial_eps=0.0).learn(600)
+    obs = np.array([0.01, 0.1, -0.02, 0.05], dtype=np.float32)
+    mean, cov = model.igmn.recall(obs.astype(np.float64), 4, return_cov=True)
+    p1 = norm.cdf((mean[1] - mean[0]) / np.sqrt(cov[0, 0] + cov[1, 1] - 2 * cov[0, 1]))
+    np.random.seed(1)
+    actions = model.predict(np.tile(obs, (20_000, 1)))[0]
+    assert abs(actions.mean() - p1) < 4 * np.sqrt(p1 * (1 - p1) / 20_000) + 1e-3
+    greedy = model.predict(obs, deterministic=True)[0]
+    assert greedy == int(np.argmax(mean))
