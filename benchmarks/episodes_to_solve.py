@@ -235,6 +235,7 @@ def plot_env(env_id: str, by_algo: dict[str, list[dict[str, Any]]], img_dir: Pat
         ax.step(taus, frac, where="post", label=algo)
     ax.set(xlabel="episodes before solve (tau)", ylabel="fraction of seeds solved by tau", title=env_id, ylim=(0, 1.05))
     ax.set_xscale("symlog")
+    ax.set_xlim(0, length)
     ax.legend(fontsize=8)
     profile_path = img_dir / f"profile_{env_id}.png"
     fig.tight_layout()
@@ -286,7 +287,9 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
         "median and IQM (a `>` marks a statistic that includes censored runs). IQM with a 95% stratified-",
         "bootstrap CI (rliable). Steps and seconds to solve are medians of the training done before the solving",
         "window, shown only when every seed solved. Steps/s: total training steps over total training seconds.",
-        "Budgets: each algorithm's zoo `n_timesteps`, and at most `max_episodes` episodes.",
+        "Budgets: each algorithm's zoo `n_timesteps`, and at most `max_episodes` episodes. A censored statistic",
+        "is only a lower bound set by the run's budget (a budget of short episodes allows more of them), so",
+        "compare algorithms on the solved fraction and on uncensored medians, not on two censored values.",
         "",
         "| env (threshold) | algo | solved | median | IQM [95% CI] | steps to solve | seconds to solve | steps/s |",
         "|---|---|---|---|---|---|---|---|",
