@@ -49,8 +49,13 @@ which the downdate shrinks the variance along its worst direction, so no
 direction shrinks by more than ``min_shrink`` in one step and the matrix stays
 symmetric positive definite.  That holds in exact arithmetic; against rounding
 at extreme condition numbers (diverging data), ``check_pd`` Cholesky-checks
-each update and repairs a failing component (its eigenvalues clipped to at
-least 1e-12 of the largest).
+every updated component that the tracked log-determinant cannot certify and
+repairs a failing one (its eigenvalues clipped to at least 1e-12 of the
+largest).  The certificate: for the unit-diagonal scaling
+``R = D^-1/2 Lam D^-1/2`` (trace ``dim``), ``lambda_min(R) >= det(R) / dim^(dim-1)``;
+Cholesky is invariant to that scaling and succeeds in float64 when
+``lambda_min(R)`` is far above ``dim * eps``, so components with the bound
+above 1e-10 skip the factorisation (the well-conditioned common case).
 
 Variance floor
 --------------
@@ -107,6 +112,7 @@ Q means, as in a table of values with a shared slope.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from functools import lru_cache
 from typing import Literal
@@ -120,6 +126,12 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 # Components with a smaller posterior are not recomputed by an update (their change is below float64
 # resolution: w <= p, and p ~ exp(-d2 / 2) makes w d2 negligible too).
 _MIN_POSTERIOR = 1e-16
+# Lower bound on lambda_min of the unit-diagonal precision above which no Cholesky check is needed
+# (five orders of magnitude above dim * eps for any dim this estimator is used at).
+_LOG_PD_CERTIFICATE = float(np.log(1e-10))
+_SUM = np.add.reduce  # ndarray.sum without its Python wrapper: these sums run on every learn call
+_ONE = np.ones(1)  # the posterior of a single component; read-only
+_ONE.flags.writeable = False
 
 CovarianceUpdate = Literal["igmn", "exact"]
 MissingCovariance = Literal["keep", "mean", "impute"]
@@ -196,7 +208,7 @@ def _mahalanobis(diff: np.ndarray, precisions: np.ndarray) -> tuple[np.ndarray, 
         ``Lam_j (x - mu_j)``, reused by the rank-one update.
     """
     lam_e = _matvec(precisions, diff)
-    return (diff * lam_e).sum(1), lam_e
+    return _SUM(diff * lam_e, 1), lam_e
 
 
 def _marginal_mahalanobis(
@@ -311,9 +323,11 @@ def _update_precisions_uniform(
         r = w * w * d2s / (1.0 + q)
         r_max = 1.0 - min_shrink
         clipped = r > r_max
-        shrink = np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)  # |b|^2 scale of the PD rule
-        r = np.minimum(r, r_max)
-        coef = -kappa2 / (1.0 + q) + w * w * shrink / ((1.0 + q) ** 2 * (1.0 - r))
+        w2 = w * w
+        if clipped.any():  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
+            w2 = w2 * np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)
+            r = np.minimum(r, r_max)
+        coef = -kappa2 / (1.0 + q) + w2 / ((1.0 + q) ** 2 * (1.0 - r))
         log_factor = np.log1p(q) + np.log1p(-r)
     else:
         kappa2 = w * keep
@@ -321,8 +335,9 @@ def _update_precisions_uniform(
         coef = -kappa2 / (1.0 + q)
         log_factor = np.log1p(q)
         clipped = np.zeros(len(w), dtype=bool)
+    # Outer product first, then the scalar: keeps the matrix exactly symmetric.  (This operation order
+    # is kept as it is: the committed benchmark records were produced with it, bit for bit.)
     u = lam_e / keep[:, None]
-    # Outer product first, then the scalar: keeps the matrix exactly symmetric.
     prec = precisions / keep[:, None, None] + coef[:, None, None] * (u[:, :, None] * u[:, None, :])
     return prec, log_det + dim * np.log(keep) + log_factor, clipped
 
@@ -446,7 +461,7 @@ def _add_conditional_block(
 
 def _apply_variance_floor(
     precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rescale components whose conditional precision exceeds ``max_precision``.
 
     Parameters
@@ -458,14 +473,39 @@ def _apply_variance_floor(
     Returns
     -------
     precisions, log_det : rescaled copies (or the inputs when nothing exceeds).
+    diag : ndarray of shape (K, D), the diagonal of the returned precisions.
     """
-    diag = np.diagonal(precisions, axis1=1, axis2=2)
+    diag = precisions.diagonal(0, 1, 2)
     if not (diag > max_precision).any():
-        return precisions, log_det
+        return precisions, log_det, diag
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
     # PD-preserving and exact; log|C| grows by -2 sum log d_i.
     d = np.sqrt(np.minimum(max_precision / diag, 1.0))
-    return precisions * (d[:, :, None] * d[:, None, :]), log_det - 2.0 * np.log(d).sum(1)
+    scaled = precisions * (d[:, :, None] * d[:, None, :])
+    return scaled, log_det - 2.0 * np.log(d).sum(1), scaled.diagonal(0, 1, 2)
+
+
+def _uncertified(diag: np.ndarray, log_det: np.ndarray) -> np.ndarray:
+    """Components whose positive definiteness the tracked ``log|C|`` does not certify.
+
+    With ``R = D^-1/2 Lam D^-1/2`` (unit diagonal, so its eigenvalues sum to D),
+    ``det R = exp(-log|C|) / prod(diag)`` and ``lambda_min(R) >= det R / D^(D-1)``.
+
+    Parameters
+    ----------
+    diag : ndarray of shape (K, D), the diagonals of the precisions.
+    log_det : ndarray of shape (K,), their tracked ``log|C|``.
+
+    Returns
+    -------
+    mask : ndarray of bool, shape (K,); True where a Cholesky check is needed
+        (bound below 1e-10, a non-positive diagonal entry, or a non-finite value).
+    """
+    dim = diag.shape[1]
+    # A non-positive diagonal entry (only in a matrix rounding already broke) gives NaN here, which
+    # the comparison counts as uncertified; numpy may warn about that log, it is not worth an errstate.
+    bound = -log_det - _SUM(np.log(diag), 1) - (dim - 1) * math.log(dim)
+    return ~(bound >= _LOG_PD_CERTIFICATE)
 
 
 def _repair_indefinite(precisions: np.ndarray, log_det: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -822,6 +862,16 @@ class IGMN:
         self._max_precision = 1.0 / (self.variance_floor * self._sigma2)
         self._prec_ini = np.diag(1.0 / self._sigma2)
         self._log_det_ini = float(np.sum(np.log(self._sigma2)))
+        # Read-only constants of the fully observed row (the hot path of learn).
+        self._no_missing = np.zeros(dim, dtype=bool)
+        self._no_missing.flags.writeable = False
+        all_dims = np.ones(dim, dtype=bool)
+        all_dims.flags.writeable = False
+        self._all_dims, self._all_dims_key = all_dims, all_dims.tobytes()
+        self._full_novelty_keep = all_dims if self._novelty_mask is None else self._novelty_mask
+        self._full_posterior_keep = all_dims if self._posterior_mask is None else self._posterior_mask
+        self._full_novelty_df = int(self._full_novelty_keep.sum())
+        self._full_posterior_n = int(self._full_posterior_keep.sum())
 
     @staticmethod
     def _check_beta(beta: float) -> None:
@@ -844,6 +894,8 @@ class IGMN:
         row = np.array(x, dtype=float)
         if row.shape != (self.dim,):
             raise ValueError(f"expected a vector of shape ({self.dim},), got shape {row.shape}")
+        if math.isfinite(_SUM(row, None)):  # the common case in one test: no NaN, no inf
+            return row, self._no_missing
         missing = np.isnan(row)
         if np.isinf(row).any():
             raise ValueError(f"input contains inf at dims {np.flatnonzero(np.isinf(row)).tolist()}")
@@ -925,8 +977,8 @@ class IGMN:
         if self.n_components_ == 0:
             self._create(x, missing if missing.any() else None)
             return
-        has_missing = bool(missing.any())
-        observed = ~missing
+        has_missing = missing is not self._no_missing and bool(missing.any())
+        observed = ~missing if has_missing else self._all_dims
         if has_missing:
             diff = np.where(observed, x, 0.0) - self.means_
             diff[:, missing] = 0.0  # an unobserved entry has no error of its own
@@ -941,19 +993,25 @@ class IGMN:
             d2_obs, log_det_obs, diff, lam_diff, _ = _marginal_mahalanobis(
                 diff, self.precisions_, self.log_det_covariances_, observed
             )
-        known = {observed.tobytes(): (d2_obs, log_det_obs)} if d2_obs is not None else {}
+        key = observed.tobytes() if has_missing else self._all_dims_key
+        known = {key: (d2_obs, log_det_obs)} if d2_obs is not None else {}
 
-        nov_keep = observed if self._novelty_mask is None else self._novelty_mask & observed
-        df = int(nov_keep.sum())
+        if has_missing:
+            nov_keep = observed if self._novelty_mask is None else self._novelty_mask & observed
+            df = int(nov_keep.sum())
+            post_keep = observed if self._posterior_mask is None else self._posterior_mask & observed
+            if not post_keep.any():
+                post_keep = observed
+            n_post = int(post_keep.sum())
+        else:
+            nov_keep, df = self._full_novelty_keep, self._full_novelty_df
+            post_keep, n_post = self._full_posterior_keep, self._full_posterior_n
         d2_nov = self._distance(x, diff, missing, nov_keep, known)[0] if df else None
         if d2_nov is not None and self._is_novel(d2_nov, df):
             self._create(x, missing if has_missing else None)
             return
-        post_keep = observed if self._posterior_mask is None else self._posterior_mask & observed
-        if not post_keep.any():
-            post_keep = observed
         d2_p, log_det_p = self._distance(x, diff, missing, post_keep, known)
-        post = self._posteriors(d2_p, log_det_p, int(post_keep.sum()))
+        post = self._posteriors(d2_p, log_det_p, n_post)
         self._update(diff, post, missing if has_missing else None, lam_diff, d2_obs if lam_diff is not None else None)
         self._prune()
 
@@ -1014,7 +1072,7 @@ class IGMN:
     def _posteriors(self, d2: np.ndarray, log_det: np.ndarray, n_dims: int) -> np.ndarray:
         """``p(j|x)`` (eq. 3) of shape (K,); exactly 1 for a single component."""
         if self.n_components_ == 1:
-            return np.ones(1)
+            return _ONE
         return np.exp(_log_posteriors(d2, log_det, n_dims, self.sp_))
 
     def _rates(self, post: np.ndarray, sp: np.ndarray) -> np.ndarray:
@@ -1052,8 +1110,11 @@ class IGMN:
             covariance rate they allow the single-outer-product update.
         """
         sp = self.sp_ + post  # eq. 5
-        active = post > _MIN_POSTERIOR
-        idx = None if active.all() else np.flatnonzero(active)
+        if len(post) == 1:
+            idx = None
+        else:
+            active = post > _MIN_POSTERIOR
+            idx = None if active.all() else np.flatnonzero(active)
         if idx is None:
             changes = self._component_update(
                 self.precisions_, self.log_det_covariances_, diff, post, sp, missing, lam_diff, d2
@@ -1091,17 +1152,22 @@ class IGMN:
         log_det : ndarray of shape (k,)
         clipped : ndarray of bool, shape (k,)
         """
-        rate = self._rates(post, sp)
-        mean_rate = rate
         impute = missing is not None and self.missing_covariance == "impute"
-        if missing is not None and not impute:
-            mean_rate = rate.copy()
-            mean_rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
         common = self._alpha_mask is None or self.covariance_rate != "per_dim"
-        if self._alpha_mask is None:
-            w_cov = rate[:, 0]
+        if self._alpha_mask is None and (missing is None or impute):
+            # One rate p/sp for every dim (eq. 7): keep it a (k, 1) column, no (k, D) array needed.
+            w_cov = post / sp
+            rate = mean_rate = w_cov[:, None]
         else:
-            w_cov = rate.max(axis=1) if self.covariance_rate == "max" else rate.min(axis=1)
+            rate = self._rates(post, sp)
+            mean_rate = rate
+            if missing is not None and not impute:
+                mean_rate = rate.copy()
+                mean_rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
+            if self._alpha_mask is None:
+                w_cov = rate[:, 0]
+            else:
+                w_cov = rate.max(axis=1) if self.covariance_rate == "max" else rate.min(axis=1)
         if common and lam_diff is not None and d2 is not None:
             prec, new_log_det, clipped = _update_precisions_uniform(
                 precisions, log_det, lam_diff, d2, w_cov, self.covariance_update, self.min_shrink
@@ -1157,19 +1223,33 @@ class IGMN:
         """
         old_prec = self.precisions_ if idx is None else self.precisions_[idx]
         old_log_det = self.log_det_covariances_ if idx is None else self.log_det_covariances_[idx]
-        prec, log_det = _apply_variance_floor(prec, log_det, self._max_precision)
-        finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
-        if self.check_pd and finite.all():
-            prec, log_det, repaired = _repair_indefinite(prec, log_det)
-            self.n_repaired_ += int(repaired.sum())
-        if not finite.all():
+        prec, log_det, diag = _apply_variance_floor(prec, log_det, self._max_precision)
+        # One scalar test for the common all-finite case (an overflowing sum falls through to the exact test).
+        all_finite = math.isfinite(_SUM(prec, None) + _SUM(log_det, None) + _SUM(delta_mu, None))
+        if all_finite:
+            finite = None
+        else:
+            finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
+            all_finite = bool(finite.all())
+        if self.check_pd and all_finite:
+            check = _uncertified(diag, log_det)
+            if check.any():
+                sub = np.flatnonzero(check)
+                fixed, fixed_log_det, repaired = _repair_indefinite(prec[sub], log_det[sub])
+                if repaired.any():
+                    prec, log_det = prec.copy(), log_det.copy()
+                    prec[sub], log_det[sub] = fixed, fixed_log_det
+                    self.n_repaired_ += int(repaired.sum())
+        if finite is not None and not all_finite:
             prec = np.where(finite[:, None, None], prec, old_prec)
             log_det = np.where(finite, log_det, old_log_det)
             delta_mu = np.where(finite[:, None], delta_mu, 0.0)
             self.n_rejected_ += int((~finite).sum())
         cache = self._recall_cache
-        fresh = cache is not None and all(
-            a is b for a, b in zip(cache[1:4], (self.means_, self.precisions_, self.log_det_covariances_))
+        fresh = (
+            idx is not None
+            and cache is not None
+            and all(a is b for a, b in zip(cache[1:4], (self.means_, self.precisions_, self.log_det_covariances_)))
         )
         if idx is None:
             means = self.means_ + delta_mu  # eqs. 8, 9
@@ -1179,8 +1259,8 @@ class IGMN:
             means[idx] += delta_mu
             precisions[idx] = prec
             log_dets[idx] = log_det
-        if fresh and idx is not None:
-            assert cache is not None
+        if fresh:
+            assert cache is not None and idx is not None
             n_in = cache[0]
             sub = _conditional_terms(means[idx], prec, log_det, n_in)
             patched = []

@@ -546,11 +546,44 @@ def test_learn_repairs_a_component_that_rounding_broke() -> None:
     m = IGMN(4, 1.0, beta=1e-6)
     m.partial_fit(np.random.default_rng(0).normal(size=(50, 4)))
     Q = np.linalg.qr(np.random.default_rng(1).normal(size=(4, 4)))[0]
-    m.precisions_ = (Q @ np.diag([-1e-13, 1.0, 1.0, 1.0]) @ Q.T)[None]  # as if rounding had broken it
+    # As if rounding had broken a component whose exact precision has eigenvalues (1e-13, 1, 1, 1):
+    # the tracked log|C| is the exact one, the stored matrix lost its smallest eigenvalue's sign.
+    m.precisions_ = (Q @ np.diag([-1e-13, 1.0, 1.0, 1.0]) @ Q.T)[None]
+    m.log_det_covariances_ = np.array([-np.log(1e-13)])
     m.learn(np.zeros(4))
     assert m.n_repaired_ == 1
     _assert_spd(m.precisions_)
     assert np.all(np.isfinite(m.recall(np.zeros((3, 2)))))
+
+
+@given(
+    log_eig=st.lists(st.floats(-35.0, 35.0), min_size=2, max_size=12),
+    seed=st.integers(0, 2**31 - 1),
+)
+@settings(max_examples=200, deadline=None)
+def test_pd_certificate_only_skips_well_conditioned_precisions(log_eig: list[float], seed: int) -> None:
+    """Components the log-det certificate lets skip Cholesky have lambda_min(D^-1/2 Lam D^-1/2) >= 1e-10."""
+    from sb3_qigmn.igmn import _uncertified
+
+    dim = len(log_eig)
+    rng = np.random.default_rng(seed)
+    Q = np.linalg.qr(rng.normal(size=(dim, dim)))[0]
+    scale = np.exp(rng.uniform(-10, 10, size=dim))
+    prec = scale[:, None] * (Q @ np.diag(np.exp(log_eig)) @ Q.T) * scale[None, :]
+    prec = 0.5 * (prec + prec.T)
+    log_det_cov = -(np.sum(log_eig) + 2.0 * np.sum(np.log(scale)))  # exact, not from the matrix
+    diag = np.diag(prec)
+    certified = not _uncertified(diag[None], np.array([log_det_cov]))[0]
+    unit = prec / np.sqrt(np.outer(diag, diag))
+    lam_min = np.linalg.eigvalsh(unit)[0]
+    if certified:
+        assert lam_min >= 1e-10 * (1 - 1e-6), lam_min
+        np.linalg.cholesky(prec)
+    # and a matrix with a non-positive diagonal entry is never certified
+    bad = diag.copy()
+    bad[0] = -abs(bad[0])
+    with np.errstate(invalid="ignore"):  # log of the negative entry is the point here
+        assert _uncertified(bad[None], np.array([log_det_cov]))[0]
 
 
 def test_partial_updates_of_far_components_keep_cache_and_reference_exact() -> None:
