@@ -86,25 +86,14 @@ def test_config_builds_a_model_for_every_env(env_id: str, tmp_path: Path) -> Non
     model.learn(300)
 
 
+def _train_args(n_timesteps: int, extra: str = "") -> list[str]:
+    """The launcher's argv for a short qigmn CartPole-v1 run logged under ./logs, plus ``extra`` flags."""
+    return f"train --algo qigmn --env CartPole-v1 -n {n_timesteps} -f logs --eval-freq -1 {extra}".split()
+
+
 def test_launcher_train_enjoy_and_zoo_algorithms(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
-    main(
-        [
-            "train",
-            "--algo",
-            "qigmn",
-            "--env",
-            "CartPole-v1",
-            "-n",
-            "400",
-            "-f",
-            "logs",
-            "--eval-freq",
-            "-1",
-            "--seed",
-            "0",
-        ]
-    )
+    main(_train_args(400, "--seed 0"))
     saved = tmp_path / "logs" / "qigmn" / "CartPole-v1_1" / "CartPole-v1.zip"
     assert saved.exists()
     config = yaml.load((saved.parent / "CartPole-v1" / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
@@ -120,23 +109,7 @@ def test_launcher_honours_a_custom_config(tmp_path: Path, monkeypatch: pytest.Mo
     monkeypatch.chdir(tmp_path)
     custom = dict(CONFIG["CartPole-v1"], beta=0.0123)
     (tmp_path / "mine.yml").write_text(yaml.safe_dump({"CartPole-v1": custom}))
-    main(
-        [
-            "train",
-            "--algo",
-            "qigmn",
-            "--env",
-            "CartPole-v1",
-            "-n",
-            "200",
-            "-f",
-            "logs",
-            "--eval-freq",
-            "-1",
-            "-conf",
-            "mine.yml",
-        ]
-    )
+    main(_train_args(200, "-conf mine.yml"))
     config = yaml.load(
         (tmp_path / "logs" / "qigmn" / "CartPole-v1_1" / "CartPole-v1" / "config.yml").read_text(),
         Loader=yaml.UnsafeLoader,
