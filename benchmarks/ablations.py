@@ -14,6 +14,7 @@ Writes ``docs/ablations.md``; per-run records go to ``benchmarks/results/ablatio
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import sys
@@ -31,7 +32,8 @@ from episodes_to_solve import ROOT, WINDOW, censored_score, machine_description,
 # name -> (what it tests, hyperparameter overrides; igmn_kwargs entries are merged into the config's)
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "config": ("the zoo config as is", {}),
-    "fifo": ("single pass oldest-first instead of newest-first", {"replay_order": "fifo"}),
+    "lifo": ("single pass newest-first (the paper's LIFO)", {"replay_order": "lifo"}),
+    "fifo": ("single pass oldest-first", {"replay_order": "fifo"}),
     "random": ("single pass in random order", {"replay_order": "random"}),
     "no-alpha": ("no separate rate for the Q dims (p/sp everywhere)", {"separate_q_rate": False}),
     "alpha-schedule": ("alpha annealed linearly to 0 (zoo 'lin_' schedule)", {"learning_rate": "lin_{lr}"}),
@@ -45,6 +47,10 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "missing-mean": (
         "missing Q entries filled with the component mean",
         {"igmn_kwargs": {"missing_covariance": "mean"}},
+    ),
+    "missing-impute": (
+        "missing Q entries imputed by online EM (conditional mean and covariance)",
+        {"igmn_kwargs": {"missing_covariance": "impute"}},
     ),
     "rate-per-dim": (
         "covariance scaled per dim (geometric cross terms)",
@@ -82,16 +88,32 @@ def variant_hyperparams(env_id: str, name: str, config: dict[str, Any]) -> dict[
     return out
 
 
+def is_noop(env_id: str, name: str, config: dict[str, Any]) -> bool:
+    """True when the variant changes nothing in this config entry (e.g. "random" when the config replays randomly)."""
+    base = config[env_id]
+    return name != "config" and all(base.get(k) == v for k, v in variant_hyperparams(env_id, name, config).items())
+
+
+def config_digest(env_id: str, name: str, config: dict[str, Any]) -> str:
+    """Fingerprint of the config entry plus the variant's overrides: a record made with another config is stale."""
+    payload = json.dumps([config[env_id], variant_hyperparams(env_id, name, config)], sort_keys=True, default=str)
+    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
 def _run(job: dict[str, Any], path: Path) -> dict[str, Any]:
-    name = job.pop("variant")
+    name, digest = job.pop("variant"), job.pop("config_digest")
     result = run_one(**job)
-    result["variant"] = name
+    result["variant"], result["config_digest"] = name, digest
     path.write_text(json.dumps(result))
     return result
 
 
-def write_report(runs: list[dict[str, Any]], command: str, out: Path) -> str:
+def write_report(
+    runs: list[dict[str, Any]], command: str, out: Path, same_as_config: dict[str, list[str]] | None = None
+) -> str:
     from episodes_to_solve import summarize
+
+    same_as_config = same_as_config or {}
 
     lines = [
         "# Ablations of Q-IGMN",
@@ -106,6 +128,7 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path) -> str:
         "`docs/results.md`: episodes before solve (Gym's 100-episode window; unsolved runs censored at the",
         "first window start they never reached, `>` marks a statistic that includes them), IQM with a 95%",
         "stratified-bootstrap CI (rliable), mean training return of the first and of the last 100 episodes.",
+        "A row marked `= config` is a variant the config already uses (its runs are the config row's).",
         "",
     ]
     for env_id in sorted({r["env"] for r in runs}):
@@ -120,6 +143,9 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path) -> str:
         ]
         for name, (what, _) in VARIANTS.items():
             v = [r for r in group if r["variant"] == name]
+            if name in same_as_config.get(env_id, ()):
+                lines.append(f"| {name} | {what} | = config | | | | | |")
+                continue
             if not v:
                 continue
             s = summarize(v)
@@ -154,14 +180,20 @@ def main() -> None:
     out_dir = ROOT / "benchmarks" / "results" / "ablations"
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
+    digests = {(e, n): config_digest(e, n, config) for e in args.envs for n in args.variants}
+    same_as_config = {e: [n for n in args.variants if is_noop(e, n, config)] for e in args.envs}
     for env_id in args.envs:
         for name in args.variants:
+            if name in same_as_config[env_id]:
+                continue
             for seed in parse_seeds(args.seeds):
                 path = out_dir / f"{name}_{env_id}_{seed}.json"
-                if args.report_only or (path.exists() and not args.force):
+                fresh = path.exists() and json.loads(path.read_text()).get("config_digest") == digests[env_id, name]
+                if args.report_only or (fresh and not args.force):
                     continue
                 job = {
                     "variant": name,
+                    "config_digest": digests[env_id, name],
                     "algo": "qigmn",
                     "env_id": env_id,
                     "seed": seed,
@@ -190,11 +222,18 @@ def main() -> None:
                     flush=True,
                 )
     runs = [json.loads(p.read_text()) for p in sorted(out_dir.glob("*.json"))]
-    runs = [r for r in runs if r["env"] in args.envs and r["variant"] in args.variants]
+    # Only records made with the current config entry (older ones are stale and were rerun above).
+    runs = [
+        r
+        for r in runs
+        if r["env"] in args.envs
+        and r["variant"] in args.variants
+        and r.get("config_digest") == digests.get((r["env"], r["variant"]))
+    ]
     if not runs:
         sys.exit("no runs recorded")
     command = "python " + " ".join([os.path.relpath(sys.argv[0], ROOT), *sys.argv[1:]])
-    print(write_report(runs, command, Path(args.report)))
+    print(write_report(runs, command, Path(args.report), same_as_config))
 
 
 if __name__ == "__main__":

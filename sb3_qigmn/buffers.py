@@ -52,7 +52,7 @@ class LIFOReplayBuffer(ReplayBuffer):
     :param handle_timeout_termination: record ``TimeLimit.truncated`` so that
         truncated transitions are bootstrapped (must be True)
     :param order: ``"lifo"`` (paper), ``"fifo"`` (oldest first) or
-        ``"random"`` (a random permutation of the stack): for ablations.
+        ``"random"`` (a random permutation of the stack; the tuned CartPole configs use it).
     """
 
     def __init__(

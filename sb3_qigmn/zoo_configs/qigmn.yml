@@ -1,10 +1,12 @@
 # Q-IGMN hyperparameters, rl-baselines3-zoo format (one entry per env id).
 # Used by `python -m sb3_qigmn.zoo train --algo qigmn --env <id>` when no -conf is given.
 # Keys other than n_timesteps / policy / n_envs / env_kwargs are QIGMN constructor arguments.
-# Chosen by the sweeps recorded in the issue-5 closing note, on tuning seeds 0-4 (never the
-# reported seeds 100-109 or the ablation seeds 200-209). The rules that mattered most on CartPole:
-# posteriors and novelty on the state, missing Q entries imputed (online EM), covariance at the
-# smaller of the two rates, a fast alpha on the Q means, optimistic q_init and clipped targets.
+# Chosen by the sweeps recorded in the issue-5 closing notes, on tuning seeds 0-4 and 10-19 (never
+# the reported seeds 100-109 or the ablation seeds 200-209). The rules that mattered most on CartPole:
+# posteriors and novelty on the state, a fast alpha on the Q means with the covariance at the smaller
+# of the two rates, optimistic q_init with clipped targets, and (second sweep, seeds 10-19, 150
+# episodes) each stack replayed once in random order with missing Q entries left untouched: 2/10
+# solved, mean first-100 return 248, against 1/10 and 111 for newest-first with imputation.
 CartPole-v1:
   n_timesteps: !!float 1e5
   policy: IGMNPolicy
@@ -22,8 +24,9 @@ CartPole-v1:
   exploration_final_eps: 0.0
   freeze_threshold: 450.0
   freeze_window: 3
+  replay_order: random
   igmn_kwargs:
-    missing_covariance: impute
+    missing_covariance: keep
     covariance_rate: min
 
 CartPole-v0:
@@ -43,8 +46,9 @@ CartPole-v0:
   exploration_final_eps: 0.0
   freeze_threshold: 195.0
   freeze_window: 3
+  replay_order: random
   igmn_kwargs:
-    missing_covariance: impute
+    missing_covariance: keep
     covariance_rate: min
 
 MountainCar-v0:
