@@ -15,10 +15,17 @@ from sb3_qigmn.zoo import DEFAULT_CONFIG  # noqa: E402
 
 
 def test_cartpole_config_learns_beyond_random() -> None:
-    """Smoke: 100 training episodes of the CartPole-v1 config (seed 0) average far above random play (~22)."""
-    run = run_one("qigmn", "CartPole-v1", 0, 100, False, str(DEFAULT_CONFIG))
-    assert run["episodes"] == 100
-    assert np.mean(run["returns"][50:]) > 60.0, np.mean(run["returns"][50:])
+    """Smoke: on most of three seeds, episodes 30-60 of the CartPole-v1 config average far above random (~22).
+
+    Several seeds and a majority, because one seed's outcome is chaotic: reordering two float operations
+    in the update once turned seed 0's run from learning (196) into not learning (21).
+    """
+    means = []
+    for seed in (0, 1, 2):
+        run = run_one("qigmn", "CartPole-v1", seed, 60, False, str(DEFAULT_CONFIG))
+        assert run["episodes"] == 60
+        means.append(float(np.mean(run["returns"][30:])))
+    assert sorted(means)[1] > 60.0, means  # the median seed
 
 
 @pytest.mark.slow

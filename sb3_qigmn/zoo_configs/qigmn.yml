@@ -8,7 +8,7 @@
 # episodes) each stack replayed once in random order with missing Q entries left untouched: 2/10
 # solved, mean first-100 return 248, against 1/10 and 111 for newest-first with imputation.
 CartPole-v1:
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
   buffer_size: 500
   gamma: 0.99
@@ -30,7 +30,7 @@ CartPole-v1:
     covariance_rate: min
 
 CartPole-v0:
-  n_timesteps: !!float 5e4
+  n_timesteps: !!float 6e4  # 300 full episodes
   policy: IGMNPolicy
   buffer_size: 200
   gamma: 0.99
