@@ -4,7 +4,8 @@ Each algorithm is built with its library defaults (``QIGMN("CartPole-v1")``,
 ``DQN("MlpPolicy", "CartPole-v1")``, ``PPO("MlpPolicy", "CartPole-v1")``) and
 trained for the same number of env steps in this process; the script prints
 env steps per second of ``learn()`` and the ratio to QIGMN, then evaluates the
-QIGMN model greedily over 20 episodes.
+QIGMN model greedily over 20 episodes.  A fourth row trains QIGMN with the tuned
+CartPole-v1 entry of ``zoo_configs/qigmn.yml`` (what the zoo launcher runs).
 
     python benchmarks/throughput.py            # 20,000 steps each
     python benchmarks/throughput.py --steps 5000
@@ -14,12 +15,21 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import torch as th
+import yaml
 from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_qigmn import QIGMN
+from sb3_qigmn.zoo import DEFAULT_CONFIG
+
+
+def _zoo_kwargs(env_id: str) -> dict[str, Any]:
+    """QIGMN keyword arguments of the packaged zoo config entry (without the zoo-only keys)."""
+    entry = yaml.safe_load(DEFAULT_CONFIG.read_text())[env_id]
+    return {k: v for k, v in entry.items() if k not in ("n_timesteps", "policy", "n_envs", "env_kwargs")}
 
 
 def main() -> None:
@@ -35,15 +45,19 @@ def main() -> None:
         ("QIGMN", lambda: QIGMN("CartPole-v1", seed=args.seed)),
         ("DQN", lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
         ("PPO", lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
+        ("QIGMN (zoo config)", lambda: QIGMN("CartPole-v1", seed=args.seed, **_zoo_kwargs("CartPole-v1"))),
     ]:
         model = make()
         start = time.perf_counter()
         model.learn(args.steps)
         rates[name] = model.num_timesteps / (time.perf_counter() - start)
         models[name] = model
-        print(f"{name:>5}: {rates[name]:8,.0f} env steps/s  ({model.num_timesteps} steps)", flush=True)
+        print(f"{name:>18}: {rates[name]:8,.0f} env steps/s  ({model.num_timesteps} steps)", flush=True)
     for name in ("DQN", "PPO"):
-        print(f"QIGMN / {name}: {rates['QIGMN'] / rates[name]:.2f}x")
+        print(
+            f"QIGMN / {name}: {rates['QIGMN'] / rates[name]:.2f}x, zoo-config QIGMN / {name}: "
+            f"{rates['QIGMN (zoo config)'] / rates[name]:.2f}x"
+        )
     qigmn = models["QIGMN"]
     mean, std = evaluate_policy(qigmn, qigmn.get_env(), n_eval_episodes=20, deterministic=True)
     print(
