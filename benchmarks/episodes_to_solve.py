@@ -290,6 +290,9 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
         "Budgets: each algorithm's zoo `n_timesteps`, and at most `max_episodes` episodes. A censored statistic",
         "is only a lower bound set by the run's budget (a budget of short episodes allows more of them), so",
         "compare algorithms on the solved fraction and on uncensored medians, not on two censored values.",
+        "rl_zoo3 has no DQN or PPO entry for "
+        + ", ".join(f"{k} (their {v} entry is used)" for k, v in ZOO_FALLBACK.items())
+        + ". Steps/s were measured with the runs sharing the machine's cores (see `--workers` in the command).",
         "",
         "| env (threshold) | algo | solved | median | IQM [95% CI] | steps to solve | seconds to solve | steps/s |",
         "|---|---|---|---|---|---|---|---|",

@@ -1443,5 +1443,10 @@ class IGMN:
         state["_recall_cache"] = None  # derived data; keeps pickles small and comparable
         return state
 
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if "_no_missing" not in state:  # pickled by an earlier version: derive the newer cached constants
+            self._check_parameters()
+
     def __repr__(self) -> str:
         return f"IGMN(dim={self.dim}, beta={self.beta}, n_components={self.n_components_})"

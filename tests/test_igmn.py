@@ -602,3 +602,28 @@ def test_partial_updates_of_far_components_keep_cache_and_reference_exact() -> N
     assert fast.v_[-1] == naive.v_[-1]  # ages advance for skipped components too
     np.testing.assert_allclose(fast.precisions_, np.linalg.inv(naive.covariances_), rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(fast.means_, naive.means_, rtol=1e-8, atol=1e-12)
+
+
+def test_unpickles_a_model_saved_without_the_newer_cached_constants() -> None:
+    """A pickle from before the fast path's constants existed still loads and learns identically."""
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(60, DIM))
+    m = IGMN(DIM, 1.0, beta=0.05).partial_fit(X[:30])
+    state = m.__getstate__()
+    for key in (
+        "_no_missing",
+        "_all_dims",
+        "_all_dims_key",
+        "_full_novelty_keep",
+        "_full_posterior_keep",
+        "_full_novelty_df",
+        "_full_posterior_n",
+    ):
+        del state[key]
+    old = IGMN.__new__(IGMN)
+    old.__setstate__(state)
+    for x in X[30:]:
+        old.learn(x)
+        m.learn(x)
+    np.testing.assert_array_equal(old.means_, m.means_)
+    np.testing.assert_array_equal(old.precisions_, m.precisions_)
