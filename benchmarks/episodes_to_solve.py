@@ -162,7 +162,10 @@ def summarize(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
     scores = np.array([censored_score(r) for r in runs])
     solved = np.array([r["solved_at"] is not None for r in runs])
     point, ci = rly.get_interval_estimates(
-        {"x": scores[:, None]}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps
+        {"x": scores[:, None]},
+        lambda s: np.array([metrics.aggregate_iqm(s)]),
+        reps=reps,
+        random_state=np.random.RandomState(0),  # a fixed bootstrap: regenerating the report reproduces the CIs
     )
     steps = [r["steps_to_solve"] for r in runs if r["steps_to_solve"] is not None]
     secs = [r["seconds_to_solve"] for r in runs if r["seconds_to_solve"] is not None]
