@@ -289,7 +289,7 @@ def _update_precisions_uniform(
     w: np.ndarray,
     covariance_update: CovarianceUpdate,
     min_shrink: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """:func:`_update_precisions` when every dim of a component has the same rate ``w``.
 
     Then ``a`` and ``b`` are both parallel to ``e`` and the two Sherman-Morrison
@@ -311,7 +311,8 @@ def _update_precisions_uniform(
 
     Returns
     -------
-    precisions, log_det, clipped : as :func:`_update_precisions`.
+    precisions, log_det : as :func:`_update_precisions`.
+    clipped : ndarray of bool, shape (K,), or None when no component was clipped.
     """
     keep = 1.0 - w
     d2s = d2 / keep  # e^T Lam_s e
@@ -327,6 +328,8 @@ def _update_precisions_uniform(
         if clipped.any():  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
             w2 = w2 * np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)
             r = np.minimum(r, r_max)
+        else:
+            clipped = None  # nothing to count
         coef = -kappa2 / (1.0 + q) + w2 / ((1.0 + q) ** 2 * (1.0 - r))
         log_factor = np.log1p(q) + np.log1p(-r)
     else:
@@ -334,7 +337,7 @@ def _update_precisions_uniform(
         q = kappa2 * d2s
         coef = -kappa2 / (1.0 + q)
         log_factor = np.log1p(q)
-        clipped = np.zeros(len(w), dtype=bool)
+        clipped = None  # the exact update never needs the PD rule
     # Outer product first, then the scalar: keeps the matrix exactly symmetric.  (This operation order
     # is kept as it is: the committed benchmark records were produced with it, bit for bit.)
     u = lam_e / keep[:, None]
@@ -476,7 +479,8 @@ def _apply_variance_floor(
     diag : ndarray of shape (K, D), the diagonal of the returned precisions.
     """
     diag = precisions.diagonal(0, 1, 2)
-    if not (diag > max_precision).any():
+    # One reduction decides the common case: nothing exceeds the smallest bound.
+    if diag.max() <= max_precision.min() or not (diag > max_precision).any():
         return precisions, log_det, diag
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
     # PD-preserving and exact; log|C| grows by -2 sum log d_i.
@@ -1142,7 +1146,7 @@ class IGMN:
         missing: np.ndarray | None,
         lam_diff: np.ndarray | None,
         d2: np.ndarray | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """New parameters of the k updated components (arrays with leading dim k).
 
         Returns
@@ -1150,7 +1154,7 @@ class IGMN:
         delta_mu : ndarray of shape (k, D)
         precisions : ndarray of shape (k, D, D)
         log_det : ndarray of shape (k,)
-        clipped : ndarray of bool, shape (k,)
+        clipped : ndarray of bool, shape (k,), or None (nothing clipped)
         """
         impute = missing is not None and self.missing_covariance == "impute"
         common = self._alpha_mask is None or self.covariance_rate != "per_dim"
@@ -1210,7 +1214,7 @@ class IGMN:
         delta_mu: np.ndarray,
         prec: np.ndarray,
         log_det: np.ndarray,
-        clipped: np.ndarray,
+        clipped: np.ndarray | None,
         sp: np.ndarray,
     ) -> None:
         """Apply the guards, then store the new parameters (eqs. 4, 9) of components ``idx``.
@@ -1273,7 +1277,8 @@ class IGMN:
         self.sp_ = sp
         self.v_ = self.v_ + 1.0  # eq. 4
         self.n_updates_ += 1
-        self.n_pd_clipped_ += int(np.count_nonzero(clipped))
+        if clipped is not None:
+            self.n_pd_clipped_ += int(np.count_nonzero(clipped))
 
     def _create(self, x: np.ndarray, missing: np.ndarray | None) -> None:
         """Add a component at ``x`` with covariance ``diag(sigma_ini**2)`` (Algorithm 3)."""

@@ -110,11 +110,13 @@ def test_uniform_fast_path_equals_general_path() -> None:
     rate = np.repeat(w[:, None], DIM, axis=1)
     d2, lam_e = _mahalanobis(diff, prec)
     for rule in ("igmn", "exact"):
-        got = _update_precisions_uniform(prec, log_det, lam_e, d2, w, rule, 0.1)
+        got = list(_update_precisions_uniform(prec, log_det, lam_e, d2, w, rule, 0.1))
         want = _update_precisions(prec, log_det, diff, rate, rate, rule, 0.1)
+        if got[2] is None:  # documented: None when no component was clipped
+            got[2] = np.zeros(len(w), dtype=bool)
         for g, h in zip(got, want):
             np.testing.assert_allclose(g, h, rtol=1e-10, atol=1e-12)
-    assert got[2].any() or rule == "exact"
+        assert got[2].any() == (rule == "igmn")  # the PD rule fires here (w = 0.5, d2 large) only for igmn
 
 
 def test_recall_one_component_is_the_exact_gaussian_conditional() -> None:
