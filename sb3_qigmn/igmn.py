@@ -866,6 +866,7 @@ class IGMN:
         self._max_precision = 1.0 / (self.variance_floor * self._sigma2)
         self._prec_ini = np.diag(1.0 / self._sigma2)
         self._log_det_ini = float(np.sum(np.log(self._sigma2)))
+        self._checked_rates = (self.beta, self.alpha)  # validated just above; learn re-checks on change
         # Read-only constants of the fully observed row (the hot path of learn).
         self._no_missing = np.zeros(dim, dtype=bool)
         self._no_missing.flags.writeable = False
@@ -934,8 +935,10 @@ class IGMN:
         self
         """
         if check_input:
-            self._check_beta(self.beta)
-            self._check_alpha(self.alpha)
+            if (self.beta, self.alpha) != self._checked_rates:  # hyperparameters may be set between calls
+                self._check_beta(self.beta)
+                self._check_alpha(self.alpha)
+                self._checked_rates = (self.beta, self.alpha)
             self._learn_row(*self._check_row(x))
         else:
             self._learn_row(x, np.isnan(x))  # type: ignore[arg-type]
@@ -1225,8 +1228,6 @@ class IGMN:
         The parameter arrays are replaced, never written into, and the cached
         recall terms are patched for the changed components only.
         """
-        old_prec = self.precisions_ if idx is None else self.precisions_[idx]
-        old_log_det = self.log_det_covariances_ if idx is None else self.log_det_covariances_[idx]
         prec, log_det, diag = _apply_variance_floor(prec, log_det, self._max_precision)
         # One scalar test for the common all-finite case (an overflowing sum falls through to the exact test).
         all_finite = math.isfinite(_SUM(prec, None) + _SUM(log_det, None) + _SUM(delta_mu, None))
@@ -1245,6 +1246,8 @@ class IGMN:
                     prec[sub], log_det[sub] = fixed, fixed_log_det
                     self.n_repaired_ += int(repaired.sum())
         if finite is not None and not all_finite:
+            old_prec = self.precisions_ if idx is None else self.precisions_[idx]
+            old_log_det = self.log_det_covariances_ if idx is None else self.log_det_covariances_[idx]
             prec = np.where(finite[:, None, None], prec, old_prec)
             log_det = np.where(finite, log_det, old_log_det)
             delta_mu = np.where(finite[:, None], delta_mu, 0.0)
@@ -1450,7 +1453,7 @@ class IGMN:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        if "_no_missing" not in state:  # pickled by an earlier version: derive the newer cached constants
+        if not {"_checked_rates", "_no_missing"} <= state.keys():  # an earlier version's pickle: derive them
             self._check_parameters()
 
     def __repr__(self) -> str:

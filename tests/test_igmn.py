@@ -613,6 +613,7 @@ def test_unpickles_a_model_saved_without_the_newer_cached_constants() -> None:
     m = IGMN(DIM, 1.0, beta=0.05).partial_fit(X[:30])
     state = m.__getstate__()
     for key in (
+        "_checked_rates",
         "_no_missing",
         "_all_dims",
         "_all_dims_key",
