@@ -935,7 +935,9 @@ class IGMN:
         self
         """
         if check_input:
-            if (self.beta, self.alpha) != self._checked_rates:  # hyperparameters may be set between calls
+            checked_beta, checked_alpha = self._checked_rates
+            # Identity, not equality: any assignment between calls (e.g. an array) is re-validated, with its own error.
+            if self.beta is not checked_beta or self.alpha is not checked_alpha:
                 self._check_beta(self.beta)
                 self._check_alpha(self.alpha)
                 self._checked_rates = (self.beta, self.alpha)
@@ -1117,11 +1119,8 @@ class IGMN:
             covariance rate they allow the single-outer-product update.
         """
         sp = self.sp_ + post  # eq. 5
-        if len(post) == 1:
-            idx = None
-        else:
-            active = post > _MIN_POSTERIOR
-            idx = None if active.all() else np.flatnonzero(active)
+        active = post > _MIN_POSTERIOR
+        idx = None if active.all() else np.flatnonzero(active)
         if idx is None:
             changes = self._component_update(
                 self.precisions_, self.log_det_covariances_, diff, post, sp, missing, lam_diff, d2
@@ -1245,7 +1244,8 @@ class IGMN:
                     prec, log_det = prec.copy(), log_det.copy()
                     prec[sub], log_det[sub] = fixed, fixed_log_det
                     self.n_repaired_ += int(repaired.sum())
-        if finite is not None and not all_finite:
+        if not all_finite:
+            assert finite is not None  # the scalar test failed, so the per-component mask exists
             old_prec = self.precisions_ if idx is None else self.precisions_[idx]
             old_log_det = self.log_det_covariances_ if idx is None else self.log_det_covariances_[idx]
             prec = np.where(finite[:, None, None], prec, old_prec)
