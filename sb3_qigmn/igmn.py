@@ -321,16 +321,16 @@ def _update_precisions_uniform(
         kappa2 = w * keep * keep  # |a|^2 / |e|^2 = w (1 - w)^2
         q = kappa2 * d2s
         # Lam_a e = u / (1 + q), so r = b^T Lam_a b = w^2 d2s / (1 + q).
-        r = w * w * d2s / (1.0 + q)
-        r_max = 1.0 - min_shrink
-        clipped = r > r_max
+        one_q = 1.0 + q
         w2 = w * w
-        if clipped.any():  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
+        r = w2 * d2s / one_q
+        r_max = 1.0 - min_shrink
+        clipped = None  # nothing to count unless the scalar test below fires
+        if r.max() > r_max:  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
+            clipped = r > r_max
             w2 = w2 * np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)
             r = np.minimum(r, r_max)
-        else:
-            clipped = None  # nothing to count
-        coef = -kappa2 / (1.0 + q) + w2 / ((1.0 + q) ** 2 * (1.0 - r))
+        coef = -kappa2 / one_q + w2 / (one_q**2 * (1.0 - r))
         log_factor = np.log1p(q) + np.log1p(-r)
     else:
         kappa2 = w * keep
@@ -463,7 +463,7 @@ def _add_conditional_block(
 
 
 def _apply_variance_floor(
-    precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray
+    precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray, min_bound: float | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rescale components whose conditional precision exceeds ``max_precision``.
 
@@ -472,6 +472,8 @@ def _apply_variance_floor(
     precisions : ndarray of shape (K, D, D)
     log_det : ndarray of shape (K,)
     max_precision : ndarray of shape (D,)
+    min_bound : float, optional
+        ``max_precision.min()``, when the caller keeps it (it is constant per model).
 
     Returns
     -------
@@ -480,7 +482,9 @@ def _apply_variance_floor(
     """
     diag = precisions.diagonal(0, 1, 2)
     # One reduction decides the common case: nothing exceeds the smallest bound.
-    if diag.max() <= max_precision.min() or not (diag > max_precision).any():
+    if min_bound is None:
+        min_bound = float(max_precision.min())
+    if diag.max() <= min_bound or not (diag > max_precision).any():
         return precisions, log_det, diag
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
     # PD-preserving and exact; log|C| grows by -2 sum log d_i.
@@ -505,11 +509,15 @@ def _uncertified(diag: np.ndarray, log_det: np.ndarray) -> np.ndarray:
     mask : ndarray of bool, shape (K,); True where a Cholesky check is needed
         (bound below 1e-10, a non-positive diagonal entry, or a non-finite value).
     """
+    return ~(_log_pd_bound(diag, log_det) >= _LOG_PD_CERTIFICATE)
+
+
+def _log_pd_bound(diag: np.ndarray, log_det: np.ndarray) -> np.ndarray:
+    """``log(det R / D^(D-1))`` of :func:`_uncertified`, shape (K,); NaN when a diagonal entry is <= 0."""
     dim = diag.shape[1]
     # A non-positive diagonal entry (only in a matrix rounding already broke) gives NaN here, which
-    # the comparison counts as uncertified; numpy may warn about that log, it is not worth an errstate.
-    bound = -log_det - _SUM(np.log(diag), 1) - (dim - 1) * math.log(dim)
-    return ~(bound >= _LOG_PD_CERTIFICATE)
+    # every ``>=`` test counts as uncertified; numpy may warn about that log, it is not worth an errstate.
+    return -log_det - _SUM(np.log(diag), 1) - (dim - 1) * math.log(dim)
 
 
 def _repair_indefinite(precisions: np.ndarray, log_det: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -864,6 +872,7 @@ class IGMN:
         self._sigma2 = np.array(sigma, dtype=float) ** 2
         self._mean_ini = np.array(mean_ini, dtype=float)
         self._max_precision = 1.0 / (self.variance_floor * self._sigma2)
+        self._max_precision_min = float(self._max_precision.min())
         self._prec_ini = np.diag(1.0 / self._sigma2)
         self._log_det_ini = float(np.sum(np.log(self._sigma2)))
         self._checked_rates = (self.beta, self.alpha)  # validated just above; learn re-checks on change
@@ -877,6 +886,8 @@ class IGMN:
         self._full_posterior_keep = all_dims if self._posterior_mask is None else self._posterior_mask
         self._full_novelty_df = int(self._full_novelty_keep.sum())
         self._full_posterior_n = int(self._full_posterior_keep.sum())
+        self._full_novelty_key = self._full_novelty_keep.tobytes()
+        self._full_posterior_key = self._full_posterior_keep.tobytes()
 
     @staticmethod
     def _check_beta(beta: float) -> None:
@@ -1015,11 +1026,13 @@ class IGMN:
         else:
             nov_keep, df = self._full_novelty_keep, self._full_novelty_df
             post_keep, n_post = self._full_posterior_keep, self._full_posterior_n
-        d2_nov = self._distance(x, diff, missing, nov_keep, known)[0] if df else None
+        nov_key = None if has_missing else self._full_novelty_key
+        d2_nov = self._distance(x, diff, missing, nov_keep, known, nov_key)[0] if df else None
         if d2_nov is not None and self._is_novel(d2_nov, df):
             self._create(x, missing if has_missing else None)
             return
-        d2_p, log_det_p = self._distance(x, diff, missing, post_keep, known)
+        post_key = None if has_missing else self._full_posterior_key
+        d2_p, log_det_p = self._distance(x, diff, missing, post_keep, known, post_key)
         post = self._posteriors(d2_p, log_det_p, n_post)
         self._update(diff, post, missing if has_missing else None, lam_diff, d2_obs if lam_diff is not None else None)
         self._prune()
@@ -1031,6 +1044,7 @@ class IGMN:
         missing: np.ndarray,
         keep: np.ndarray,
         known: dict[bytes, tuple],
+        key: bytes | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Squared Mahalanobis distance and log|C| of the marginal over ``keep`` (observed dims).
 
@@ -1042,7 +1056,8 @@ class IGMN:
         -------
         d2, log_det : ndarrays of shape (K,)
         """
-        key = keep.tobytes()
+        if key is None:  # the caller passes the precomputed key of a fully observed row
+            key = keep.tobytes()
         if key in known:
             return known[key]
         n = int(np.argmin(keep)) if not keep.all() else self.dim
@@ -1119,8 +1134,8 @@ class IGMN:
             covariance rate they allow the single-outer-product update.
         """
         sp = self.sp_ + post  # eq. 5
-        active = post > _MIN_POSTERIOR
-        idx = None if active.all() else np.flatnonzero(active)
+        # One reduction for the common case of every component active (NaN-safe: min() NaN fails the test).
+        idx = None if post.min() > _MIN_POSTERIOR else np.flatnonzero(post > _MIN_POSTERIOR)
         if idx is None:
             changes = self._component_update(
                 self.precisions_, self.log_det_covariances_, diff, post, sp, missing, lam_diff, d2
@@ -1227,7 +1242,7 @@ class IGMN:
         The parameter arrays are replaced, never written into, and the cached
         recall terms are patched for the changed components only.
         """
-        prec, log_det, diag = _apply_variance_floor(prec, log_det, self._max_precision)
+        prec, log_det, diag = _apply_variance_floor(prec, log_det, self._max_precision, self._max_precision_min)
         # One scalar test for the common all-finite case (an overflowing sum falls through to the exact test).
         all_finite = math.isfinite(_SUM(prec, None) + _SUM(log_det, None) + _SUM(delta_mu, None))
         if all_finite:
@@ -1236,9 +1251,10 @@ class IGMN:
             finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
             all_finite = bool(finite.all())
         if self.check_pd and all_finite:
-            check = _uncertified(diag, log_det)
-            if check.any():
-                sub = np.flatnonzero(check)
+            bound = _log_pd_bound(diag, log_det)
+            # One reduction for the common case; min() is NaN (so the test fails) if any bound is NaN.
+            if not bound.min() >= _LOG_PD_CERTIFICATE:
+                sub = np.flatnonzero(~(bound >= _LOG_PD_CERTIFICATE))
                 fixed, fixed_log_det, repaired = _repair_indefinite(prec[sub], log_det[sub])
                 if repaired.any():
                     prec, log_det = prec.copy(), log_det.copy()
@@ -1453,7 +1469,8 @@ class IGMN:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        if not {"_checked_rates", "_no_missing"} <= state.keys():  # an earlier version's pickle: derive them
+        derived = {"_checked_rates", "_no_missing", "_max_precision_min", "_full_posterior_key"}
+        if not derived <= state.keys():  # an earlier version's pickle: derive them
             self._check_parameters()
 
     def __repr__(self) -> str:

@@ -621,6 +621,9 @@ def test_unpickles_a_model_saved_without_the_newer_cached_constants() -> None:
         "_full_posterior_keep",
         "_full_novelty_df",
         "_full_posterior_n",
+        "_full_novelty_key",
+        "_full_posterior_key",
+        "_max_precision_min",
     ):
         del state[key]
     old = IGMN.__new__(IGMN)
