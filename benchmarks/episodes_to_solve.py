@@ -159,6 +159,7 @@ def summarize(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
     from rliable import library as rly
     from rliable import metrics
 
+    runs = sorted(runs, key=lambda r: r["seed"])  # the bootstrap resamples by position: fix the order too
     scores = np.array([censored_score(r) for r in runs])
     solved = np.array([r["solved_at"] is not None for r in runs])
     point, ci = rly.get_interval_estimates(

@@ -7,6 +7,10 @@
 # of the two rates, optimistic q_init with clipped targets, and (second sweep, seeds 10-19, 150
 # episodes) each stack replayed once in random order with missing Q entries left untouched: 2/10
 # solved, mean first-100 return 248, against 1/10 and 111 for newest-first with imputation.
+# Third sweep (CartPole, tuning seeds 20-39 and the ablation seeds 200-209, 150-200 episodes):
+# components twice as wide, delta 0.1 instead of 0.05: 11/30 solved against 3/20 on the same
+# seeds (10-19 added: 12/40 against 5/30), with about a third as many components; 0.15 is at a
+# cliff (5/10 on seeds 20-29, 0/10 on 30-39) and 0.2 or 0.3 solve nothing.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -14,7 +18,7 @@ CartPole-v1:
   gamma: 0.99
   learning_rate: 0.5
   beta: 0.3
-  delta: 0.05
+  delta: 0.1  # see the third sweep above
   q_init: 100.0
   q_std_ini: 30.0
   q_clip: [0.0, 100.0]
@@ -36,7 +40,7 @@ CartPole-v0:
   gamma: 0.99
   learning_rate: 0.5
   beta: 0.3
-  delta: 0.05
+  delta: 0.1  # see the third sweep above
   q_init: 100.0
   q_std_ini: 30.0
   q_clip: [0.0, 100.0]
