@@ -162,12 +162,20 @@ def summarize(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
     runs = sorted(runs, key=lambda r: r["seed"])  # the bootstrap resamples by position: fix the order too
     scores = np.array([censored_score(r) for r in runs])
     solved = np.array([r["solved_at"] is not None for r in runs])
-    point, ci = rly.get_interval_estimates(
-        {"x": scores[:, None]},
-        lambda s: np.array([metrics.aggregate_iqm(s)]),
-        reps=reps,
-        random_state=np.random.RandomState(0),  # a fixed bootstrap: regenerating the report reproduces the CIs
-    )
+    # A fixed bootstrap, so that regenerating the report reproduces the CIs.  rliable's StratifiedBootstrap
+    # draws its indices from numpy's *global* generator and ignores random_state, so seed that one here
+    # and give the caller's global state back afterwards.
+    global_state = np.random.get_state()
+    np.random.seed(0)
+    try:
+        point, ci = rly.get_interval_estimates(
+            {"x": scores[:, None]},
+            lambda s: np.array([metrics.aggregate_iqm(s)]),
+            reps=reps,
+            random_state=np.random.RandomState(0),
+        )
+    finally:
+        np.random.set_state(global_state)
     steps = [r["steps_to_solve"] for r in runs if r["steps_to_solve"] is not None]
     secs = [r["seconds_to_solve"] for r in runs if r["seconds_to_solve"] is not None]
     total_steps = sum(r["total_steps"] for r in runs)

@@ -180,3 +180,33 @@ def test_console_script_is_declared() -> None:
     pyproject = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
     assert 'sb3-qigmn = "sb3_qigmn.zoo:main"' in pyproject
     assert os.path.exists(DEFAULT_CONFIG)
+
+
+def test_report_statistics_are_reproducible_and_leave_the_global_rng_alone() -> None:
+    """The IQM CI of a report row is the same on every call, whatever the run order (rliable's bootstrap
+    draws from numpy's global generator, which the benchmark seeds locally and restores)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from episodes_to_solve import summarize
+
+    runs = [
+        {
+            "seed": s,
+            "solved_at": a,
+            "episodes": 300,
+            "steps_to_solve": None,
+            "seconds_to_solve": None,
+            "total_steps": 1000,
+            "total_seconds": 1.0,
+        }
+        for s, a in enumerate([3, 40, None, 7, 120, None, 15, 2, 60, None])
+    ]
+    np.random.seed(123)
+    expected_next = np.random.rand()
+    np.random.seed(123)
+    first = summarize(runs, reps=500)
+    assert np.random.rand() == expected_next  # the caller's global stream is untouched
+    second = summarize(runs[::-1], reps=500)
+    assert first["iqm_ci"] == second["iqm_ci"]
+    assert first["iqm_ci"][0] < first["iqm"] < first["iqm_ci"][1]
