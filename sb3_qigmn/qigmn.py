@@ -104,6 +104,9 @@ class QIGMN(OffPolicyAlgorithm):
         last ``freeze_window`` training returns reaches it, exploration stops
         and the IGMN is no longer updated (alpha and creation at 0). None: off.
     :param freeze_window: number of training episodes in that mean.
+    :param unfreeze_threshold: beyond the paper: once frozen, learning (and the exploration
+        schedule) resume when the mean of the last ``freeze_window`` training returns falls below
+        it; it must lie below ``freeze_threshold``. None (default): a freeze is final, as in the paper.
     :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
     :param q_clip: ``(low, high)`` bounds for the Q-learning targets, e.g.
         ``(r_min / (1 - gamma), r_max / (1 - gamma))``: guards against the
@@ -155,6 +158,7 @@ class QIGMN(OffPolicyAlgorithm):
         sp_min: float | None = None,
         freeze_threshold: float | None = None,
         freeze_window: int = 100,
+        unfreeze_threshold: float | None = None,
         replay_order: ReplayOrder = "lifo",
         q_clip: Sequence[float] | None = None,
         exploration: Literal["epsilon", "thompson"] = "epsilon",
@@ -216,6 +220,7 @@ class QIGMN(OffPolicyAlgorithm):
         self.sp_min = sp_min
         self.freeze_threshold = freeze_threshold
         self.freeze_window = freeze_window
+        self.unfreeze_threshold = unfreeze_threshold
         self.replay_order = replay_order
         self.q_clip = None if q_clip is None else (float(q_clip[0]), float(q_clip[1]))
         self.exploration = exploration
@@ -248,6 +253,11 @@ class QIGMN(OffPolicyAlgorithm):
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
             "exploration": params["exploration"] in ("epsilon", "thompson"),
         }
+        unfreeze = params["unfreeze_threshold"]
+        if unfreeze is not None:
+            # Below the freeze threshold, or the model would freeze and unfreeze on the same mean.
+            freeze = params["freeze_threshold"]
+            checks["unfreeze_threshold"] = bool(np.isfinite(unfreeze)) and freeze is not None and unfreeze < freeze
         q_clip = params["q_clip"]
         if q_clip is not None:
             checks["q_clip"] = len(q_clip) == 2 and bool(np.all(np.isfinite(q_clip))) and q_clip[0] < q_clip[1]
@@ -385,16 +395,18 @@ class QIGMN(OffPolicyAlgorithm):
             episode = info.get("episode")
             if episode is not None:
                 self._train_returns.append(float(episode["r"]))
-        if (
-            self.freeze_threshold is not None
-            and not self.frozen_
-            and len(self._train_returns) == self.freeze_window
-            and np.mean(self._train_returns) >= self.freeze_threshold
-        ):
+        if self.freeze_threshold is None or len(self._train_returns) < self.freeze_window:
+            return
+        mean_return = float(np.mean(self._train_returns))
+        if not self.frozen_ and mean_return >= self.freeze_threshold:
             self.frozen_ = True
             self.exploration_rate = 0.0
             if self.verbose >= 1:
-                print(f"QIGMN: frozen at step {self.num_timesteps} (mean return {np.mean(self._train_returns):.1f})")
+                print(f"QIGMN: frozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
+        elif self.frozen_ and self.unfreeze_threshold is not None and mean_return < self.unfreeze_threshold:
+            self.frozen_ = False  # the frozen policy stopped holding up: learn again
+            if self.verbose >= 1:
+                print(f"QIGMN: unfrozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
 
     # --------------------------------------------------------------- learning
     def train(self, gradient_steps: int, batch_size: int) -> None:

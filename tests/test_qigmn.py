@@ -326,6 +326,40 @@ def test_freeze_on_threshold_stops_learning_and_exploring() -> None:
     assert model.igmn.n_updates_ + model.igmn.n_created_ == updates
 
 
+def _episode_ends(model: QIGMN, returns: list[float]) -> None:
+    """Report finished training episodes with these returns, as SB3's rollout loop does."""
+    if model.ep_info_buffer is None:
+        model.learn(1)  # builds SB3's episode buffers; one step ends no episode
+    for r in returns:
+        model._update_info_buffer([{"episode": {"r": r, "l": 1, "t": 0.0}}], np.array([True]))
+
+
+def test_unfreeze_when_the_frozen_policy_stops_holding_up() -> None:
+    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, unfreeze_threshold=300.0)
+    _episode_ends(model, [500.0, 500.0, 400.0])  # mean 466.7
+    assert model.frozen_
+    _episode_ends(model, [350.0])  # mean 416.7: below the freeze level, above the unfreeze one
+    assert model.frozen_
+    _episode_ends(model, [100.0])  # mean 283.3
+    assert not model.frozen_
+    _episode_ends(model, [500.0, 500.0, 500.0])
+    assert model.frozen_  # and it can freeze again
+
+
+def test_a_freeze_is_final_without_unfreeze_threshold() -> None:
+    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3)
+    _episode_ends(model, [500.0, 500.0, 500.0, 10.0, 10.0, 10.0])
+    assert model.frozen_
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"unfreeze_threshold": 300.0}, {"freeze_threshold": 450.0, "unfreeze_threshold": 450.0}]
+)
+def test_unfreeze_threshold_needs_a_higher_freeze_threshold(kwargs: dict) -> None:
+    with pytest.raises(ValueError, match="unfreeze_threshold"):
+        QIGMN("CartPole-v1", **kwargs)
+
+
 def test_no_freeze_below_threshold() -> None:
     model = QIGMN("CartPole-v1", seed=0, freeze_threshold=10_000.0, freeze_window=3).learn(300)
     assert not model.frozen_
