@@ -163,16 +163,13 @@ def summarize(runs: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
     scores = np.array([censored_score(r) for r in runs])
     solved = np.array([r["solved_at"] is not None for r in runs])
     # A fixed bootstrap, so that regenerating the report reproduces the CIs.  rliable's StratifiedBootstrap
-    # draws its indices from numpy's *global* generator and ignores random_state, so seed that one here
-    # and give the caller's global state back afterwards.
+    # draws its indices from numpy's *global* generator (its random_state argument is never used for them),
+    # so seed that one here and give the caller's global state back afterwards.
     global_state = np.random.get_state()
     np.random.seed(0)
     try:
         point, ci = rly.get_interval_estimates(
-            {"x": scores[:, None]},
-            lambda s: np.array([metrics.aggregate_iqm(s)]),
-            reps=reps,
-            random_state=np.random.RandomState(0),
+            {"x": scores[:, None]}, lambda s: np.array([metrics.aggregate_iqm(s)]), reps=reps
         )
     finally:
         np.random.set_state(global_state)

@@ -463,7 +463,7 @@ def _add_conditional_block(
 
 
 def _apply_variance_floor(
-    precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray, min_bound: float | None = None
+    precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray, min_bound: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rescale components whose conditional precision exceeds ``max_precision``.
 
@@ -472,8 +472,8 @@ def _apply_variance_floor(
     precisions : ndarray of shape (K, D, D)
     log_det : ndarray of shape (K,)
     max_precision : ndarray of shape (D,)
-    min_bound : float, optional
-        ``max_precision.min()``, when the caller keeps it (it is constant per model).
+    min_bound : float
+        ``max_precision.min()`` (constant per model, so the caller keeps it).
 
     Returns
     -------
@@ -482,8 +482,6 @@ def _apply_variance_floor(
     """
     diag = precisions.diagonal(0, 1, 2)
     # One reduction decides the common case: nothing exceeds the smallest bound.
-    if min_bound is None:
-        min_bound = float(max_precision.min())
     if diag.max() <= min_bound or not (diag > max_precision).any():
         return precisions, log_det, diag
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from argparse import Namespace
 from pathlib import Path
 
@@ -13,6 +14,9 @@ import yaml
 from sb3_qigmn import QIGMN
 from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_before_solve
 from sb3_qigmn.zoo import DEFAULT_CONFIG, convert_qigmn_params, main, register, sample_qigmn_params
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from episodes_to_solve import summarize  # noqa: E402
 
 CONFIG = yaml.safe_load(DEFAULT_CONFIG.read_text())
 
@@ -185,11 +189,6 @@ def test_console_script_is_declared() -> None:
 def test_report_statistics_are_reproducible_and_leave_the_global_rng_alone() -> None:
     """The IQM CI of a report row is the same on every call, whatever the run order (rliable's bootstrap
     draws from numpy's global generator, which the benchmark seeds locally and restores)."""
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from episodes_to_solve import summarize
-
     runs = [
         {
             "seed": s,
