@@ -38,6 +38,16 @@ ROOT = Path(__file__).resolve().parents[1]
 WINDOW = 100
 # No rl_zoo3 entry exists for these: borrow the entry of the same task's other version.
 ZOO_FALLBACK = {"CartPole-v0": "CartPole-v1"}
+# Issue 5's targets for Q-IGMN: (median episodes before solve, seeds solved within `WITHIN` episodes
+# (None: no such target)).  On every env the median must also be at least `RATIO` times smaller than
+# the better of DQN and PPO in the same report, and CartPole-v1 training at least `MIN_SPS` steps/s.
+TARGETS: dict[str, tuple[float, float | None]] = {
+    "CartPole-v1": (10, 0.9),
+    "CartPole-v0": (5, None),
+    "MountainCar-v0": (10, 0.9),
+    "Acrobot-v1": (10, 0.9),
+}
+WITHIN, RATIO, MIN_SPS, SPS_ENV = 300, 10.0, 5000.0, "CartPole-v1"
 
 
 def parse_seeds(tokens: list[str]) -> list[int]:
@@ -272,6 +282,75 @@ def machine_description() -> str:
     )
 
 
+def _ratio_cell(qigmn: dict[str, Any], best: dict[str, Any] | None) -> tuple[str, bool]:
+    """Best baseline median over Q-IGMN's median, marked as a bound when either side is censored.
+
+    A censored median is a lower bound: censored Q-IGMN makes the ratio an upper bound (``<``), a
+    censored baseline a lower bound (``>``); with both censored nothing can be said.  Only an
+    uncensored Q-IGMN median can show the target met.
+    """
+    if best is None:
+        return "-", False
+    q, b = max(qigmn["median"], 1.0), best["median"]  # an episode-0 solve counts as 1 (no division by 0)
+    if not qigmn["all_solved"] and not best["all_solved"]:
+        return "? (both censored)", False
+    ratio = b / q
+    if not qigmn["all_solved"]:
+        return f"<{ratio:.1f}x", False
+    mark = "" if best["all_solved"] else ">"
+    return f"{mark}{ratio:.1f}x", ratio >= RATIO
+
+
+def target_lines(by_env: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]:
+    """Markdown table of issue 5's Q-IGMN targets against the measured rows (empty without Q-IGMN runs)."""
+    rows = []
+    for env_id in sorted(by_env):
+        if env_id not in TARGETS or "qigmn" not in by_env[env_id]:
+            continue
+        median_target, fraction_target = TARGETS[env_id]
+        group = by_env[env_id]["qigmn"]
+        q = summarize(group)
+        median_ok = q["all_solved"] and q["median"] <= median_target
+        cells = [
+            f"{'' if q['all_solved'] else '>'}{q['median']:.0f} (target <= {median_target:g}): "
+            + ("met" if median_ok else "not met")
+        ]
+        if fraction_target is not None:
+            within = sum(r["solved_at"] is not None and r["solved_at"] <= WITHIN for r in group)
+            ok = within >= fraction_target * len(group)
+            cells.append(
+                f"{within}/{len(group)} (target >= {fraction_target * len(group):g}): " + ("met" if ok else "not met")
+            )
+        else:
+            cells.append("-")
+        baselines = {a: summarize(by_env[env_id][a]) for a in ("dqn", "ppo") if a in by_env[env_id]}
+        # The better baseline: more seeds solved, then the smaller median.
+        best_algo = min(baselines, key=lambda a: (-baselines[a]["solved"], baselines[a]["median"]), default=None)
+        ratio, ratio_ok = _ratio_cell(q, baselines.get(best_algo) if best_algo else None)
+        cells.append(f"{best_algo or '-'}: {ratio} (target >= {RATIO:g}x): " + ("met" if ratio_ok else "not met"))
+        if env_id == SPS_ENV:
+            sps = q["steps_per_second"]
+            cells.append(f"{sps:,.0f} (target >= {MIN_SPS:,.0f}): " + ("met" if sps >= MIN_SPS else "not met"))
+        else:
+            cells.append("-")
+        rows.append(f"| {env_id} | " + " | ".join(cells) + " |")
+    if not rows:
+        return []
+    return [
+        "",
+        "## Issue 5's targets for Q-IGMN",
+        "",
+        f"Computed from the rows above. Solved within {WITHIN}: episodes before solve <= {WITHIN}. Ratio: the",
+        "better baseline's median (more seeds solved, then smaller median) over Q-IGMN's; `<` / `>` mark bounds",
+        "from censored medians. Steps/s as in the table (runs sharing the cores). What was tried for each",
+        "target not met: [tuning.md](tuning.md).",
+        "",
+        f"| env | Q-IGMN median | solved within {WITHIN} | vs better of DQN/PPO | steps/s |",
+        "|---|---|---|---|---|",
+        *rows,
+    ]
+
+
 def _fmt(x: float | None, digits: int = 0) -> str:
     return "-" if x is None else f"{x:,.{digits}f}"
 
@@ -319,6 +398,7 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
                 f"| {_fmt(s['median_seconds'], 1)} | {s['steps_per_second']:,.0f} |"
             )
         images += plot_env(env_id, by_env[env_id], img_dir)
+    lines += target_lines(by_env)
     lines += ["", "Budgets and seeds per row:", ""]
     for env_id in sorted(by_env):
         for algo in sorted(by_env[env_id]):

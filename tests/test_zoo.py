@@ -16,7 +16,7 @@ from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_bef
 from sb3_qigmn.zoo import DEFAULT_CONFIG, convert_qigmn_params, main, register, sample_qigmn_params
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from episodes_to_solve import summarize  # noqa: E402
+from episodes_to_solve import summarize, target_lines  # noqa: E402
 
 CONFIG = yaml.safe_load(DEFAULT_CONFIG.read_text())
 
@@ -209,3 +209,40 @@ def test_report_statistics_are_reproducible_and_leave_the_global_rng_alone() -> 
     second = summarize(runs[::-1], reps=500)
     assert first["iqm_ci"] == second["iqm_ci"]
     assert first["iqm_ci"][0] < first["iqm"] < first["iqm_ci"][1]
+
+
+def _runs(algo: str, env: str, solved_at: list[int | None], steps_per_second: float = 1000.0) -> list[dict]:
+    return [
+        {
+            "algo": algo,
+            "env": env,
+            "seed": s,
+            "solved_at": a,
+            "episodes": 400,
+            "steps_to_solve": None,
+            "seconds_to_solve": None,
+            "total_steps": int(steps_per_second),
+            "total_seconds": 1.0,
+        }
+        for s, a in enumerate(solved_at)
+    ]
+
+
+def test_target_table_marks_each_target_from_the_runs() -> None:
+    """Issue 5's targets: median and solved-within-300 from the Q-IGMN runs, the ratio against the better
+    baseline (more seeds solved first), steps/s on CartPole-v1; censored medians never count as met."""
+    met = {
+        "qigmn": _runs("qigmn", "CartPole-v1", [2, 3, 4, 5, 5, 6, 7, 8, 9, 250], steps_per_second=6000.0),
+        "dqn": _runs("dqn", "CartPole-v1", [None] * 10),  # solves nothing: not the better baseline
+        "ppo": _runs("ppo", "CartPole-v1", [150] * 10),  # 150 / 5.5 = 27x
+    }
+    row = target_lines({"CartPole-v1": met})[-1]
+    assert row.count(": met") == 4 and "not met" not in row and "ppo: 27.3x" in row
+    short = {
+        "qigmn": _runs("qigmn", "Acrobot-v1", [2, 3, 4, 5, 5, 6, 7, 8, None, None]),  # censored median
+        "ppo": _runs("ppo", "Acrobot-v1", [300] * 10),
+    }
+    row = target_lines({"Acrobot-v1": short})[-1]
+    assert row.startswith("| Acrobot-v1 | >6 (target <= 10): not met | 8/10 (target >= 9): not met")
+    assert "ppo: <54.5x" in row  # median 5.5 (two runs censored at 301) and row.endswith("| - |")
+    assert target_lines({"Acrobot-v1": {"ppo": short["ppo"]}}) == []  # no Q-IGMN row: no table

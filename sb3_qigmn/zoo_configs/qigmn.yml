@@ -11,6 +11,10 @@
 # components twice as wide, delta 0.1 instead of 0.05: 11/30 solved against 3/20 on the same
 # seeds (10-19 added: 12/40 against 5/30), with about a third as many components; 0.15 is at a
 # cliff (5/10 on seeds 20-29, 0/10 on 30-39) and 0.2 or 0.3 solve nothing.
+# Fourth sweep (CartPole-v1, fresh tuning seeds 40-59, 300 episodes): resume learning when the frozen
+# policy's mean of the last 3 returns drops below 400 (unfreeze_threshold): 11/20 solved against 4/20
+# (seeds 20-39 at 150 episodes: 7/20 against 5/20); CartPole-v0 at 170 (about the same ratio to its freeze
+# threshold, the only value tried), seeds 40-59: 14/20 against 9/20. docs/tuning.md has every sweep.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -28,6 +32,7 @@ CartPole-v1:
   exploration_final_eps: 0.0
   freeze_threshold: 450.0
   freeze_window: 3
+  unfreeze_threshold: 400.0  # see the fourth sweep above
   replay_order: random
   igmn_kwargs:
     missing_covariance: keep
@@ -50,6 +55,7 @@ CartPole-v0:
   exploration_final_eps: 0.0
   freeze_threshold: 195.0
   freeze_window: 3
+  unfreeze_threshold: 170.0  # see the fourth sweep above
   replay_order: random
   igmn_kwargs:
     missing_covariance: keep
