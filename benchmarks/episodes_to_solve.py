@@ -301,36 +301,43 @@ def _ratio_cell(qigmn: dict[str, Any], best: dict[str, Any] | None) -> tuple[str
     return f"{mark}{ratio:.1f}x", ratio >= RATIO
 
 
-def target_lines(by_env: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]:
-    """Markdown table of issue 5's Q-IGMN targets against the measured rows (empty without Q-IGMN runs)."""
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "not met"
+
+
+def target_lines(
+    by_env: dict[str, dict[str, list[dict[str, Any]]]], summaries: dict[tuple[str, str], dict[str, Any]]
+) -> list[str]:
+    """Markdown table of issue 5's Q-IGMN targets against the measured rows (empty without Q-IGMN runs).
+
+    ``summaries`` maps (env, algo) to :func:`summarize` of ``by_env[env][algo]`` (the report's table
+    already computed them: the bootstrap is not run twice).
+    """
     rows = []
     for env_id in sorted(by_env):
         if env_id not in TARGETS or "qigmn" not in by_env[env_id]:
             continue
         median_target, fraction_target = TARGETS[env_id]
         group = by_env[env_id]["qigmn"]
-        q = summarize(group)
+        q = summaries[env_id, "qigmn"]
         median_ok = q["all_solved"] and q["median"] <= median_target
         cells = [
-            f"{'' if q['all_solved'] else '>'}{q['median']:.0f} (target <= {median_target:g}): "
-            + ("met" if median_ok else "not met")
+            f"{'' if q['all_solved'] else '>'}{q['median']:.0f} (target <= {median_target:g}): " + _verdict(median_ok)
         ]
         if fraction_target is not None:
             within = sum(r["solved_at"] is not None and r["solved_at"] <= WITHIN for r in group)
             ok = within >= fraction_target * len(group)
-            cells.append(
-                f"{within}/{len(group)} (target >= {fraction_target * len(group):g}): " + ("met" if ok else "not met")
-            )
+            cells.append(f"{within}/{len(group)} (target >= {fraction_target * len(group):g}): " + _verdict(ok))
         else:
             cells.append("-")
-        baselines = {a: summarize(by_env[env_id][a]) for a in ("dqn", "ppo") if a in by_env[env_id]}
+        baselines = {a: summaries[env_id, a] for a in ("dqn", "ppo") if a in by_env[env_id]}
         # The better baseline: more seeds solved, then the smaller median.
         best_algo = min(baselines, key=lambda a: (-baselines[a]["solved"], baselines[a]["median"]), default=None)
         ratio, ratio_ok = _ratio_cell(q, baselines.get(best_algo) if best_algo else None)
-        cells.append(f"{best_algo or '-'}: {ratio} (target >= {RATIO:g}x): " + ("met" if ratio_ok else "not met"))
+        cells.append(f"{best_algo or '-'}: {ratio} (target >= {RATIO:g}x): " + _verdict(ratio_ok))
         if env_id == SPS_ENV:
             sps = q["steps_per_second"]
-            cells.append(f"{sps:,.0f} (target >= {MIN_SPS:,.0f}): " + ("met" if sps >= MIN_SPS else "not met"))
+            cells.append(f"{sps:,.0f} (target >= {MIN_SPS:,.0f}): " + _verdict(sps >= MIN_SPS))
         else:
             cells.append("-")
         rows.append(f"| {env_id} | " + " | ".join(cells) + " |")
@@ -386,10 +393,11 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
         "|---|---|---|---|---|---|---|---|",
     ]
     images: list[str] = []
+    summaries: dict[tuple[str, str], dict[str, Any]] = {}
     for env_id in sorted(by_env):
         for algo in sorted(by_env[env_id]):
             group = by_env[env_id][algo]
-            s = summarize(group)
+            s = summaries[env_id, algo] = summarize(group)
             mark = "" if s["all_solved"] else ">"
             lo, hi = s["iqm_ci"]
             lines.append(
@@ -398,7 +406,7 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
                 f"| {_fmt(s['median_seconds'], 1)} | {s['steps_per_second']:,.0f} |"
             )
         images += plot_env(env_id, by_env[env_id], img_dir)
-    lines += target_lines(by_env)
+    lines += target_lines(by_env, summaries)
     lines += ["", "Budgets and seeds per row:", ""]
     for env_id in sorted(by_env):
         for algo in sorted(by_env[env_id]):

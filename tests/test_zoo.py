@@ -228,6 +228,10 @@ def _runs(algo: str, env: str, solved_at: list[int | None], steps_per_second: fl
     ]
 
 
+def _target_lines(by_env: dict[str, dict[str, list[dict]]]) -> list[str]:
+    return target_lines(by_env, {(e, a): summarize(g) for e, algos in by_env.items() for a, g in algos.items()})
+
+
 def test_target_table_marks_each_target_from_the_runs() -> None:
     """Issue 5's targets: median and solved-within-300 from the Q-IGMN runs, the ratio against the better
     baseline (more seeds solved first), steps/s on CartPole-v1; censored medians never count as met."""
@@ -236,13 +240,14 @@ def test_target_table_marks_each_target_from_the_runs() -> None:
         "dqn": _runs("dqn", "CartPole-v1", [None] * 10),  # solves nothing: not the better baseline
         "ppo": _runs("ppo", "CartPole-v1", [150] * 10),  # 150 / 5.5 = 27x
     }
-    row = target_lines({"CartPole-v1": met})[-1]
+    row = _target_lines({"CartPole-v1": met})[-1]
     assert row.count(": met") == 4 and "not met" not in row and "ppo: 27.3x" in row
     short = {
         "qigmn": _runs("qigmn", "Acrobot-v1", [2, 3, 4, 5, 5, 6, 7, 8, None, None]),  # censored median
         "ppo": _runs("ppo", "Acrobot-v1", [300] * 10),
     }
-    row = target_lines({"Acrobot-v1": short})[-1]
+    row = _target_lines({"Acrobot-v1": short})[-1]
     assert row.startswith("| Acrobot-v1 | >6 (target <= 10): not met | 8/10 (target >= 9): not met")
-    assert "ppo: <54.5x" in row  # median 5.5 (two runs censored at 301) and row.endswith("| - |")
-    assert target_lines({"Acrobot-v1": {"ppo": short["ppo"]}}) == []  # no Q-IGMN row: no table
+    assert "ppo: <54.5x" in row  # median 5.5 (two runs censored at 301)
+    assert row.endswith("| - |")  # no steps/s target off CartPole-v1
+    assert _target_lines({"Acrobot-v1": {"ppo": short["ppo"]}}) == []  # no Q-IGMN row: no table
