@@ -14,18 +14,22 @@
 # Fourth sweep (CartPole-v1, fresh tuning seeds 40-59, 300 episodes): resume learning when the frozen
 # policy's mean of the last 3 returns drops below 400 (unfreeze_threshold): 11/20 solved against 4/20
 # (seeds 20-39 at 150 episodes: 7/20 against 5/20); CartPole-v0 at 170 (about the same ratio to its freeze
-# threshold, the only value tried), seeds 40-59: 14/20 against 9/20. docs/tuning.md has every sweep.
+# threshold, the only value tried), seeds 40-59: 14/20 against 9/20.
+# Fifth sweep (CartPole-v1 only, fresh tuning seeds 110-149, 300 episodes): gamma 0.98, with q_init, the
+# target clip and q_std_ini scaled to its horizon 1 / (1 - gamma) = 50: 12/20 and 11/20 solved on seeds
+# 110-129 and 130-149, against 7/20 and 8/20 for gamma 0.99 (0.95: 9/20 on 110-129). CartPole-v0 keeps 0.99
+# (not swept). docs/tuning.md has every sweep.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
   buffer_size: 500
-  gamma: 0.99
+  gamma: 0.98  # see the fifth sweep above
   learning_rate: 0.5
   beta: 0.3
   delta: 0.1  # see the third sweep above
-  q_init: 100.0
-  q_std_ini: 30.0
-  q_clip: [0.0, 100.0]
+  q_init: 50.0  # = 1 / (1 - gamma): the largest return-to-go, optimistic
+  q_std_ini: 15.0
+  q_clip: [0.0, 50.0]
   novelty: state
   posterior: state
   exploration_initial_eps: 0.0
