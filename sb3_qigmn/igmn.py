@@ -115,7 +115,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from functools import lru_cache
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from scipy.stats import chi2
@@ -588,11 +588,25 @@ def _conditional_terms(
     return means[:, :n_in], means[:, n_in:], prec_i, log_det + lam_tt_log_det, regression, cond_cov
 
 
+class _Background(NamedTuple):
+    """A flat pseudo-component of the conditional (``IGMN(background_weight=...)``).
+
+    ``log_joint`` is ``log w0 + log N_I(boundary)``: the prior count times the input density of a
+    fresh component at its novelty boundary; ``mean`` and ``var``, shape (T,), are its targets'
+    ``mean_ini`` and ``sigma_ini**2``.
+    """
+
+    log_joint: float
+    mean: np.ndarray
+    var: np.ndarray
+
+
 def _conditional(
     x_in: np.ndarray,
     terms: tuple[np.ndarray, ...],
     sp: np.ndarray,
     return_cov: bool,
+    background: _Background | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Mixture conditional mean (and covariance) of the targets given the inputs.
 
@@ -602,6 +616,8 @@ def _conditional(
     terms : output of :func:`_conditional_terms`
     sp : ndarray of shape (K,)
     return_cov : bool
+    background : _Background, optional
+        A K+1-th component with a constant input density and fixed targets.
 
     Returns
     -------
@@ -613,15 +629,61 @@ def _conditional(
     mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
     diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
     d2 = np.maximum((np.matmul(diff, prec_i) * diff).sum(2), 0.0)  # (K, n)
+    x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
+    if background is not None:
+        return _conditional_with_background(d2, log_det_i, sp, x_t, cond_cov, return_cov, background)
     if len(sp) == 1:
         post = np.ones((1, len(x_in)))
     else:
         post = np.exp(_log_posteriors(d2.T, log_det_i[None], mu_i.shape[1], sp[None])).T  # (K, n)
-    x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
     mean = (post[:, :, None] * x_t).sum(0)
     if not return_cov:
         return mean, None
     second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
+    cov = second - mean[:, :, None] * mean[:, None, :]
+    return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
+
+
+def _conditional_with_background(
+    d2: np.ndarray,
+    log_det_i: np.ndarray,
+    sp: np.ndarray,
+    x_t: np.ndarray,
+    cond_cov: np.ndarray,
+    return_cov: bool,
+    background: _Background,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`_conditional` over the K components plus the background pseudo-component.
+
+    Parameters
+    ----------
+    d2 : ndarray of shape (K, n)
+        Input-marginal Mahalanobis distances.
+    log_det_i : ndarray of shape (K,)
+    sp : ndarray of shape (K,)
+    x_t : ndarray of shape (K, n, T)
+        Per-component conditional means.
+    cond_cov : ndarray of shape (K, T, T)
+    return_cov : bool
+    background : _Background
+
+    Returns
+    -------
+    mean : ndarray of shape (n, T)
+    cov : ndarray of shape (n, T, T) or None
+    """
+    # log sp_j N(x_i | j) up to the shared -I/2 log(2 pi), which background.log_joint also omits.
+    log_joint = np.log(sp)[:, None] - 0.5 * (d2 + log_det_i[:, None])  # (K, n)
+    log_joint = np.vstack([log_joint, np.full((1, d2.shape[1]), background.log_joint)])  # (K+1, n)
+    log_joint -= log_joint.max(axis=0, keepdims=True)
+    post = np.exp(log_joint)
+    post /= post.sum(axis=0, keepdims=True)
+    post_bg, post = post[-1], post[:-1]  # (n,), (K, n)
+    mean = (post[:, :, None] * x_t).sum(0) + post_bg[:, None] * background.mean
+    if not return_cov:
+        return mean, None
+    second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
+    second += post_bg[:, None, None] * (np.diag(background.var) + np.outer(background.mean, background.mean))
     cov = second - mean[:, :, None] * mean[:, None, :]
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
@@ -734,6 +796,15 @@ class IGMN:
     mean_ini : float or array-like of shape (dim,), default=0.0
         Value of entries no component informs: missing entries of a new
         component when the model is empty, and ``recall`` of an empty model.
+    background_weight : float, default=0.0
+        Beyond the paper: prior count ``w0 >= 0`` of a flat background pseudo-component in the
+        conditional (``recall``, and the missing entries of a new component).  Its input density
+        is that of a fresh component at its novelty boundary, ``N(d2 = chi2.ppf(1 - beta, I))``
+        with covariance ``diag(sigma_ini**2)`` over the I inputs; its targets are ``mean_ini``
+        with variance ``sigma_ini**2``.  Inputs far from every component then recall
+        ``mean_ini`` instead of the nearest component's extrapolation, and the pull fades as
+        the posterior sums ``sp`` of the nearby components grow (with an optimistic
+        ``mean_ini``: optimism in the face of uncertainty).  0 turns it off (the paper).
     max_components : int, optional
         Cap on the number of components; at the cap a novel point updates
         the existing components instead of creating one.
@@ -783,6 +854,7 @@ class IGMN:
         missing_covariance: MissingCovariance = "keep",
         covariance_rate: CovarianceRate = "per_dim",
         mean_ini: float | Sequence[float] | np.ndarray = 0.0,
+        background_weight: float = 0.0,
         max_components: int | None = None,
         v_min: float | None = None,
         sp_min: float | None = None,
@@ -801,6 +873,7 @@ class IGMN:
         self.missing_covariance = missing_covariance
         self.covariance_rate = covariance_rate
         self.mean_ini = mean_ini
+        self.background_weight = background_weight
         self.max_components = max_components
         self.v_min = v_min
         self.sp_min = sp_min
@@ -853,6 +926,12 @@ class IGMN:
         )
         if mean_ini.shape != (dim,) or not np.all(np.isfinite(mean_ini)):
             raise ValueError(f"mean_ini must be a finite scalar or have shape ({dim},), got {self.mean_ini!r}")
+        if not (
+            isinstance(self.background_weight, (float, int, np.floating, np.integer))
+            and math.isfinite(self.background_weight)
+            and self.background_weight >= 0.0
+        ):
+            raise ValueError(f"background_weight must be a finite number >= 0, got {self.background_weight!r}")
         if self.max_components is not None and (
             not isinstance(self.max_components, (int, np.integer)) or self.max_components < 1
         ):
@@ -1310,7 +1389,8 @@ class IGMN:
                 terms = _conditional_terms(
                     self.means_[:, order], self.precisions_[:, order][:, :, order], self.log_det_covariances_, n_obs
                 )
-                mean[missing] = _conditional(x[None, order[:n_obs]], terms, self.sp_, False)[0][0]
+                background = self._background(order[:n_obs], order[n_obs:])
+                mean[missing] = _conditional(x[None, order[:n_obs]], terms, self.sp_, False, background)[0][0]
         self.means_ = np.concatenate([self.means_, mean[None]])
         self.precisions_ = np.concatenate([self.precisions_, self._prec_ini[None]])
         self.log_det_covariances_ = np.append(self.log_det_covariances_, self._log_det_ini)
@@ -1369,11 +1449,22 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov)
+            dims = np.arange(self.dim)
+            background = self._background(dims[:n_in], dims[n_in:])
+            mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov, background)
         if single:
             mean = mean[0]
             cov = cov[0] if cov is not None else None
         return (mean, cov) if return_cov else mean
+
+    def _background(self, inputs: np.ndarray, targets: np.ndarray) -> _Background | None:
+        """The background pseudo-component over ``inputs`` -> ``targets`` (index arrays), or None when off."""
+        if self.background_weight == 0.0:
+            return None
+        # log w0 + log N_I at the novelty boundary, without the -I/2 log(2 pi) that _conditional drops too.
+        boundary = _novelty_threshold(float(self.beta), len(inputs))
+        log_joint = math.log(self.background_weight) - 0.5 * (boundary + float(np.log(self._sigma2[inputs]).sum()))
+        return _Background(log_joint, self._mean_ini[targets], self._sigma2[targets])
 
     def _marginal_log_joint(self, X: np.ndarray) -> np.ndarray:
         """``log p(x_o|j) + log p(j)`` over each row's observed entries, shape (n, K)."""
@@ -1466,6 +1557,7 @@ class IGMN:
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state.setdefault("background_weight", 0.0)  # pickles from before the option: off, as they were
         self.__dict__.update(state)
         derived = {"_checked_rates", "_no_missing", "_max_precision_min", "_full_posterior_key"}
         if not derived <= state.keys():  # an earlier version's pickle: derive them

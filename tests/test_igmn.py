@@ -416,6 +416,9 @@ def test_bad_batch_is_rejected_before_any_row_is_learned() -> None:
         ({"missing_covariance": "zero"}, "missing_covariance"),
         ({"v_min": 5}, "sp_min"),
         ({"max_components": 0}, "max_components"),
+        ({"background_weight": -1.0}, "background_weight"),
+        ({"background_weight": float("nan")}, "background_weight"),
+        ({"background_weight": "1"}, "background_weight"),
     ],
 )
 def test_bad_parameters_raise(kwargs: dict, match: str) -> None:
@@ -624,6 +627,7 @@ def test_unpickles_a_model_saved_without_the_newer_cached_constants() -> None:
         "_full_novelty_key",
         "_full_posterior_key",
         "_max_precision_min",
+        "background_weight",
     ):
         del state[key]
     old = IGMN.__new__(IGMN)
@@ -633,3 +637,88 @@ def test_unpickles_a_model_saved_without_the_newer_cached_constants() -> None:
         m.learn(x)
     np.testing.assert_array_equal(old.means_, m.means_)
     np.testing.assert_array_equal(old.precisions_, m.precisions_)
+
+
+# ---------------------------------------------------------------------------
+# Background pseudo-component (beyond the paper)
+# ---------------------------------------------------------------------------
+def _background_density(sigma: np.ndarray, beta: float) -> float:
+    """Density of N(0, diag(sigma**2)) at squared Mahalanobis distance chi2.ppf(1 - beta, I), by scipy."""
+    n_in = len(sigma)
+    point = np.zeros(n_in)
+    point[0] = sigma[0] * np.sqrt(chi2.ppf(1.0 - beta, n_in))
+    return float(multivariate_normal(np.zeros(n_in), np.diag(sigma**2)).pdf(point))
+
+
+def test_background_recall_is_the_exact_mixture_with_a_flat_component() -> None:
+    sigma = np.array([1.5, 1.5, 1.0, 1.0, 3.0, 2.0])
+    mean_ini = np.array([0.0, 0.0, 0.0, 0.0, 8.0, -3.0])
+    w0, beta, n_in = 2.5, 0.05, 4
+    with_bg = IGMN(DIM, sigma, beta=beta, mean_ini=mean_ini, background_weight=w0)
+    plain = NaiveIGMN(DIM, sigma, beta=beta, mean_ini=mean_ini)
+    for x in _stream(seed=5):  # full rows: the background never enters learning
+        with_bg.learn(x)
+        plain.learn(x)
+    np.testing.assert_allclose(with_bg.means_, plain.means_, rtol=1e-9, atol=1e-9)
+    K = plain.n_components_
+    C, mu, sp = plain.covariances_, plain.means_, plain.sp_
+    rng = np.random.default_rng(3)
+    # rows near components and rows far from all of them, where the background must dominate
+    X = np.vstack([mu[rng.integers(K, size=4), :n_in] + rng.normal(scale=1.0, size=(4, n_in)), [[40.0, -40, 40, 0]]])
+    mean, cov = with_bg.recall(X, n_inputs=n_in, return_cov=True)
+    bg_density = w0 * _background_density(sigma[:n_in], beta)
+    for row, m, c in zip(X, mean, cov):
+        dens = np.array([multivariate_normal(mu[k, :n_in], C[k, :n_in, :n_in]).pdf(row) for k in range(K)])
+        weights = np.append(dens * sp, bg_density)
+        post = weights / weights.sum()
+        conds = [
+            mu[k, n_in:] + C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], row - mu[k, :n_in])
+            for k in range(K)
+        ] + [mean_ini[n_in:]]
+        covs = [
+            C[k, n_in:, n_in:] - C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], C[k, :n_in, n_in:])
+            for k in range(K)
+        ] + [np.diag(sigma[n_in:] ** 2)]
+        want = sum(p * x_t for p, x_t in zip(post, conds))
+        want_cov = sum(p * (S + np.outer(x_t, x_t)) for p, x_t, S in zip(post, conds, covs)) - np.outer(want, want)
+        np.testing.assert_allclose(m, want, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(c, want_cov, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(mean[-1], mean_ini[n_in:], atol=1e-6)  # far from every component: the prior
+    without = IGMN(DIM, sigma, beta=beta, mean_ini=mean_ini).partial_fit(_stream(seed=5)).recall(X[-1], n_in)
+    assert np.abs(without - mean_ini[n_in:]).max() > 1.0  # ... where the plain mixture extrapolates
+
+
+def test_background_fades_as_a_component_accumulates_posterior_mass() -> None:
+    m = IGMN(2, [1.0, 5.0], beta=0.1, mean_ini=[0.0, 10.0], background_weight=1.0, max_components=1)
+    rng = np.random.default_rng(0)
+    gaps = []
+    for n in (1, 10, 1000):
+        while m.n_components_ == 0 or m.sp_[0] < n:
+            m.learn([rng.normal(scale=0.3), 0.0])  # the target is 0, the prior 10
+        gaps.append(abs(float(m.recall([0.0])[0]) - float(m.means_[0, 1])))
+    # at the component's centre the recall leaves the prior and approaches the component's own Q
+    assert gaps[0] > gaps[1] > gaps[2]
+    assert gaps[2] < 0.01 * gaps[0]
+
+
+def test_new_component_imputes_with_the_background() -> None:
+    sigma, mean_ini, w0, beta = np.array([1.0, 2.0]), np.array([0.0, 7.0]), 0.5, 0.5
+    m = IGMN(2, sigma, beta=beta, mean_ini=mean_ini, background_weight=w0)
+    m.learn([0.0, 1.0])  # one component at (0, 1), sp 1
+    m.learn([3.0, np.nan])  # novel: its missing entry is the mixture conditional with the background
+    assert m.n_components_ == 2
+    comp = multivariate_normal(0.0, 1.0).pdf(3.0)  # the first component's x0 marginal, sp = 1
+    bg = w0 * _background_density(sigma[:1], beta)
+    want = (comp * 1.0 + bg * 7.0) / (comp + bg)
+    np.testing.assert_allclose(m.means_[1, 1], want, rtol=1e-10)
+
+
+def test_zero_background_weight_is_the_paper_mixture_bit_for_bit() -> None:
+    a = IGMN(DIM, 1.5, beta=0.05, mean_ini=2.0, missing_covariance="impute")
+    b = IGMN(DIM, 1.5, beta=0.05, mean_ini=2.0, missing_covariance="impute", background_weight=0.0)
+    for x in _stream(seed=7, missing=True):
+        a.learn(x)
+        b.learn(x)
+    assert _state(a) == _state(b)
+    X = a.means_[:, :3] + 0.3
+    np.testing.assert_array_equal(a.recall(X, 3), b.recall(X, 3))
