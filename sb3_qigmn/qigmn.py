@@ -117,6 +117,9 @@ class QIGMN(OffPolicyAlgorithm):
         the Q-values given the state (mean and covariance from recall, mixture
         covariance included), with epsilon-greedy on top; the spread shrinks as
         the components learn, so exploration fades where the model is sure.
+    :param thompson_scale: temperature of ``"thompson"``: the sample is
+        ``mean + thompson_scale * L z`` with ``cov = L L^T``, i.e. drawn from
+        ``N(mean, thompson_scale**2 cov)``; 1 is plain Thompson sampling, 0 is greedy.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, and ``missing_covariance`` / ``covariance_rate``, which
         default here to ``"impute"`` / ``"min"``: see docs/design.md).
@@ -162,6 +165,7 @@ class QIGMN(OffPolicyAlgorithm):
         replay_order: ReplayOrder = "lifo",
         q_clip: Sequence[float] | None = None,
         exploration: Literal["epsilon", "thompson"] = "epsilon",
+        thompson_scale: float = 1.0,
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -224,6 +228,7 @@ class QIGMN(OffPolicyAlgorithm):
         self.replay_order = replay_order
         self.q_clip = None if q_clip is None else (float(q_clip[0]), float(q_clip[1]))
         self.exploration = exploration
+        self.thompson_scale = thompson_scale
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
         self.frozen_ = False
@@ -252,6 +257,7 @@ class QIGMN(OffPolicyAlgorithm):
             "posterior": params["posterior"] in ("all", "state"),
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
             "exploration": params["exploration"] in ("epsilon", "thompson"),
+            "thompson_scale": params["thompson_scale"] >= 0.0 and np.isfinite(params["thompson_scale"]),
         }
         unfreeze = params["unfreeze_threshold"]
         if unfreeze is not None:
@@ -350,7 +356,8 @@ class QIGMN(OffPolicyAlgorithm):
             1e-9 * np.eye(self.policy.n_actions) * np.maximum(np.trace(cov, axis1=1, axis2=2), 1e-12)[:, None, None]
         )
         chol = np.linalg.cholesky(cov + jitter)
-        sample = mean + np.einsum("nij,nj->ni", chol, np.random.standard_normal(mean.shape))
+        noise = np.einsum("nij,nj->ni", chol, np.random.standard_normal(mean.shape))
+        sample = mean + self.thompson_scale * noise
         actions = np.argmax(sample, axis=1)
         return actions if vectorized else actions[0]
 

@@ -400,6 +400,7 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"buffer_size": 0}, "buffer_size"),
         ({"novelty": "some"}, "novelty"),
         ({"obs_range": [1.0, 2.0]}, "obs_range"),
+        ({"thompson_scale": -0.5}, "thompson_scale"),
     ],
 )
 def test_bad_hyperparameters(kwargs: dict, match: str) -> None:
@@ -440,14 +441,17 @@ def test_buffer_refuses_to_overflow_and_is_never_sampled() -> None:
     assert list(buf.ready_envs()) == [0] and buf.pop(0).rewards.shape == (2,) and buf.size() == 0
 
 
-def test_thompson_exploration_samples_the_conditional_gaussian() -> None:
-    """P(action 1) equals P(Q1 > Q0) under the recalled N(mean, cov), computed directly."""
+@pytest.mark.parametrize("scale", [1.0, 0.5])
+def test_thompson_exploration_samples_the_conditional_gaussian(scale: float) -> None:
+    """P(action 1) equals P(Q1 > Q0) under the recalled N(mean, scale**2 cov), computed directly."""
     from scipy.stats import norm
 
     model = QIGMN("CartPole-v1", seed=0, exploration="thompson", exploration_initial_eps=0.0).learn(600)
-    obs = np.array([0.01, 0.1, -0.02, 0.05], dtype=np.float32)
+    model.thompson_scale = scale  # the same model, sampled at another temperature
+    obs = np.zeros(4, dtype=np.float32)
     mean, cov = model.igmn.recall(obs.astype(np.float64), 4, return_cov=True)
-    p1 = norm.cdf((mean[1] - mean[0]) / np.sqrt(cov[0, 0] + cov[1, 1] - 2 * cov[0, 1]))
+    p1 = norm.cdf((mean[1] - mean[0]) / (scale * np.sqrt(cov[0, 0] + cov[1, 1] - 2 * cov[0, 1])))
+    assert 0.01 < p1 < 0.99  # a state where the two scales give distinguishable probabilities
     np.random.seed(1)
     actions = model.predict(np.tile(obs, (20_000, 1)))[0]
     assert abs(actions.mean() - p1) < 4 * np.sqrt(p1 * (1 - p1) / 20_000) + 1e-3

@@ -17,9 +17,10 @@
 # threshold, the only value tried), seeds 40-59: 14/20 against 9/20.
 # Fifth sweep (CartPole-v1 only, fresh tuning seeds 110-149, 300 episodes): gamma 0.98, with q_init, the
 # target clip and q_std_ini scaled to its horizon 1 / (1 - gamma) = 50: 12/20 and 11/20 solved on seeds
-# 110-129 and 130-149, against 7/20 and 8/20 for gamma 0.99 (0.95: 9/20 on 110-129); seeds 150-169, run
-# after the change: 9/20 each. Ablation seeds 200-209: 5/10 against 8/10 at 200 episodes. CartPole-v0 keeps 0.99
-# (gamma 0.98 there, seeds 110-129: 14/20 against 15/20). docs/tuning.md has every sweep.
+# 110-129 and 130-149, against 7/20 and 8/20 for gamma 0.99 (0.95: 9/20 on 110-129); run after the
+# change: seeds 150-169 9/20 each, seeds 170-189 10/20 against 9/20. Ablation seeds 200-209: 5/10
+# against 8/10 at 200 episodes. CartPole-v0 keeps 0.99 (gamma 0.98 there, seeds 110-129: 14/20 against
+# 15/20). docs/tuning.md has every sweep.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
