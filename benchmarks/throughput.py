@@ -7,6 +7,10 @@ env steps per second of ``learn()`` and the ratio to QIGMN, then evaluates the
 QIGMN model greedily over 20 episodes.  A fourth row trains QIGMN with the tuned
 CartPole-v1 entry of ``zoo_configs/qigmn.yml`` (what the zoo launcher runs).
 
+Two more rows bound what any training can reach inside SB3's off-policy loop: QIGMN
+frozen after its first 3 episodes (it only acts, with the handful of components
+those episodes made), and DQN with ``learning_starts`` beyond the run (it only acts).
+
     python benchmarks/throughput.py            # 20,000 steps each
     python benchmarks/throughput.py --steps 5000
 """
@@ -46,6 +50,12 @@ def main() -> None:
         ("DQN", lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
         ("PPO", lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
         ("QIGMN (zoo config)", lambda: QIGMN("CartPole-v1", seed=args.seed, **_zoo_kwargs("CartPole-v1"))),
+        # freeze_threshold below any return: frozen once 3 episodes are in, then acting only
+        ("QIGMN acting only", lambda: QIGMN("CartPole-v1", seed=args.seed, freeze_threshold=-1.0, freeze_window=3)),
+        (
+            "DQN acting only",
+            lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu", learning_starts=10**9),
+        ),
     ]:
         model = make()
         start = time.perf_counter()
@@ -58,6 +68,7 @@ def main() -> None:
             f"QIGMN / {name}: {rates['QIGMN'] / rates[name]:.2f}x, zoo-config QIGMN / {name}: "
             f"{rates['QIGMN (zoo config)'] / rates[name]:.2f}x"
         )
+    print(f"acting only, QIGMN / DQN: {rates['QIGMN acting only'] / rates['DQN acting only']:.2f}x")
     qigmn = models["QIGMN"]
     mean, std = evaluate_policy(qigmn, qigmn.get_env(), n_eval_episodes=20, deterministic=True)
     print(
