@@ -68,6 +68,16 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "delta-x2": ("sigma_ini rule: twice the component size", {"delta": "x2"}),
     "not-optimistic": ("initial Q at the pessimistic end of q_clip", {"q_init": "low"}),
     "no-q-clip": ("no clipping of the Q-learning targets", {"q_clip": None}),
+    # Levers beyond the paper that issue 5 names, measured against the config (neither is adopted).
+    "thompson": ("Thompson sampling from the recalled Q Gaussian", {"exploration": "thompson"}),
+    "thompson-0.1": (
+        "Thompson sampling at temperature 0.1",
+        {"exploration": "thompson", "thompson_scale": 0.1},
+    ),
+    "background": (
+        "background pseudo-component: optimism fading with visits",
+        {"igmn_kwargs": {"background_weight": 1.0}},
+    ),
 }
 
 
