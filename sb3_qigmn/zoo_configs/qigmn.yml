@@ -21,6 +21,9 @@
 # change: seeds 150-169 9/20 each, seeds 170-189 10/20 against 9/20. Ablation seeds 200-209: 5/10
 # against 8/10 at 200 episodes. CartPole-v0 keeps 0.99 (gamma 0.98 there, seeds 110-129: 14/20 against
 # 15/20). docs/tuning.md has every sweep.
+# Sixth sweep (CartPole-v1 only, fresh tuning seeds 300-334, 300 episodes): epsilon from 0.1 to 0 over
+# the first 10% of training instead of none: 8/15 and 15/20 solved on seeds 300-314 and 315-334, against
+# 5/15 and 12/20 (a constant 0.02: 5/15 on 300-314).
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -34,8 +37,9 @@ CartPole-v1:
   q_clip: [0.0, 50.0]
   novelty: state
   posterior: state
-  exploration_initial_eps: 0.0
+  exploration_initial_eps: 0.1  # see the sixth sweep above
   exploration_final_eps: 0.0
+  exploration_fraction: 0.1
   freeze_threshold: 450.0
   freeze_window: 3
   unfreeze_threshold: 400.0  # see the fourth sweep above
