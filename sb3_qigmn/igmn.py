@@ -591,12 +591,15 @@ def _conditional_terms(
 class _Background(NamedTuple):
     """A flat pseudo-component of the conditional (``IGMN(background_weight=...)``).
 
-    ``log_joint`` is ``log w0 + log N_I(boundary)``: the prior count times the input density of a
-    fresh component at its novelty boundary; ``mean`` and ``var``, shape (T,), are its targets'
+    It enters the posteriors as one more component whose squared distance is always ``d2`` (a
+    fresh component's novelty boundary), with ``log_det`` = ``log|diag(sigma_ini**2)|`` over the
+    inputs and prior count ``weight``; ``mean`` and ``var``, shape (T,), are its targets'
     ``mean_ini`` and ``sigma_ini**2``.
     """
 
-    log_joint: float
+    d2: float
+    log_det: float
+    weight: float
     mean: np.ndarray
     var: np.ndarray
 
@@ -630,60 +633,26 @@ def _conditional(
     diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
     d2 = np.maximum((np.matmul(diff, prec_i) * diff).sum(2), 0.0)  # (K, n)
     x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
+    post_bg = None
     if background is not None:
-        return _conditional_with_background(d2, log_det_i, sp, x_t, cond_cov, return_cov, background)
-    if len(sp) == 1:
+        # The background is a K+1-th column of the posteriors, at its fixed distance.
+        n = len(x_in)
+        d2_all = np.concatenate([d2.T, np.full((n, 1), background.d2)], axis=1)  # (n, K+1)
+        log_det_all, sp_all = np.append(log_det_i, background.log_det), np.append(sp, background.weight)
+        post = np.exp(_log_posteriors(d2_all, log_det_all[None], mu_i.shape[1], sp_all[None])).T  # (K+1, n)
+        post_bg, post = post[-1], post[:-1]
+    elif len(sp) == 1:
         post = np.ones((1, len(x_in)))
     else:
         post = np.exp(_log_posteriors(d2.T, log_det_i[None], mu_i.shape[1], sp[None])).T  # (K, n)
     mean = (post[:, :, None] * x_t).sum(0)
+    if post_bg is not None:
+        mean += post_bg[:, None] * background.mean
     if not return_cov:
         return mean, None
     second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
-    cov = second - mean[:, :, None] * mean[:, None, :]
-    return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
-
-
-def _conditional_with_background(
-    d2: np.ndarray,
-    log_det_i: np.ndarray,
-    sp: np.ndarray,
-    x_t: np.ndarray,
-    cond_cov: np.ndarray,
-    return_cov: bool,
-    background: _Background,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """:func:`_conditional` over the K components plus the background pseudo-component.
-
-    Parameters
-    ----------
-    d2 : ndarray of shape (K, n)
-        Input-marginal Mahalanobis distances.
-    log_det_i : ndarray of shape (K,)
-    sp : ndarray of shape (K,)
-    x_t : ndarray of shape (K, n, T)
-        Per-component conditional means.
-    cond_cov : ndarray of shape (K, T, T)
-    return_cov : bool
-    background : _Background
-
-    Returns
-    -------
-    mean : ndarray of shape (n, T)
-    cov : ndarray of shape (n, T, T) or None
-    """
-    # log sp_j N(x_i | j) up to the shared -I/2 log(2 pi), which background.log_joint also omits.
-    log_joint = np.log(sp)[:, None] - 0.5 * (d2 + log_det_i[:, None])  # (K, n)
-    log_joint = np.vstack([log_joint, np.full((1, d2.shape[1]), background.log_joint)])  # (K+1, n)
-    log_joint -= log_joint.max(axis=0, keepdims=True)
-    post = np.exp(log_joint)
-    post /= post.sum(axis=0, keepdims=True)
-    post_bg, post = post[-1], post[:-1]  # (n,), (K, n)
-    mean = (post[:, :, None] * x_t).sum(0) + post_bg[:, None] * background.mean
-    if not return_cov:
-        return mean, None
-    second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
-    second += post_bg[:, None, None] * (np.diag(background.var) + np.outer(background.mean, background.mean))
+    if post_bg is not None:
+        second += post_bg[:, None, None] * (np.diag(background.var) + np.outer(background.mean, background.mean))
     cov = second - mean[:, :, None] * mean[:, None, :]
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
@@ -1449,22 +1418,23 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            dims = np.arange(self.dim)
-            background = self._background(dims[:n_in], dims[n_in:])
+            background = self._background(slice(None, n_in), slice(n_in, None))
             mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov, background)
         if single:
             mean = mean[0]
             cov = cov[0] if cov is not None else None
         return (mean, cov) if return_cov else mean
 
-    def _background(self, inputs: np.ndarray, targets: np.ndarray) -> _Background | None:
-        """The background pseudo-component over ``inputs`` -> ``targets`` (index arrays), or None when off."""
+    def _background(self, inputs: np.ndarray | slice, targets: np.ndarray | slice) -> _Background | None:
+        """The background pseudo-component over ``inputs`` -> ``targets`` (indices or slices), or None when off."""
         if self.background_weight == 0.0:
             return None
-        # log w0 + log N_I at the novelty boundary, without the -I/2 log(2 pi) that _conditional drops too.
-        boundary = _novelty_threshold(float(self.beta), len(inputs))
-        log_joint = math.log(self.background_weight) - 0.5 * (boundary + float(np.log(self._sigma2[inputs]).sum()))
-        return _Background(log_joint, self._mean_ini[targets], self._sigma2[targets])
+        input_var = self._sigma2[inputs]
+        boundary = _novelty_threshold(float(self.beta), input_var.size)  # a fresh component's novelty boundary
+        log_det = float(np.log(input_var).sum())
+        return _Background(
+            boundary, log_det, float(self.background_weight), self._mean_ini[targets], self._sigma2[targets]
+        )
 
     def _marginal_log_joint(self, X: np.ndarray) -> np.ndarray:
         """``log p(x_o|j) + log p(j)`` over each row's observed entries, shape (n, K)."""
