@@ -37,6 +37,14 @@ def run(job: tuple[str, dict[str, Any], int, int]) -> dict[str, Any]:
     threshold = SOLVE_THRESHOLDS[env_id]
     kwargs = dict(kwargs)
     steps = int(kwargs.pop("n_timesteps", 200_000))
+    if isinstance(kwargs.get("learning_rate"), str):
+        # zoo-style "lin_0.5": the same schedule rl_zoo3's ExperimentManager builds from the YAML.
+        from rl_zoo3.utils import linear_schedule
+
+        kind, initial = kwargs["learning_rate"].split("_")
+        if kind != "lin":
+            raise ValueError(f"unknown learning_rate schedule {kwargs['learning_rate']!r}; only 'lin_<value>'")
+        kwargs["learning_rate"] = linear_schedule(float(initial))
     model = QIGMN(env_id, seed=seed, **kwargs)
     recorder = EpisodeRecorder(max_episodes, threshold, 100, stop_when_solved=True)
     start = time.perf_counter()

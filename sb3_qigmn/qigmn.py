@@ -120,6 +120,11 @@ class QIGMN(OffPolicyAlgorithm):
     :param thompson_scale: temperature of ``"thompson"``: the sample is
         ``mean + thompson_scale * L z`` with ``cov = L L^T``, i.e. drawn from
         ``N(mean, thompson_scale**2 cov)``; 1 is plain Thompson sampling, 0 is greedy.
+    :param exploration_hold_mu: beyond the paper: temporally-extended epsilon-greedy
+        ("ez-greedy", Dabney et al. 2021). When epsilon fires, the random action is held
+        for ``n ~ Zeta(exploration_hold_mu)`` steps (``n >= 1``, heavy-tailed; smaller mu holds
+        longer) or until the episode ends. Must be > 1. None (default): plain epsilon-greedy,
+        a new draw every step.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, and ``missing_covariance`` / ``covariance_rate``, which
         default here to ``"impute"`` / ``"min"``: see docs/design.md).
@@ -166,6 +171,7 @@ class QIGMN(OffPolicyAlgorithm):
         q_clip: Sequence[float] | None = None,
         exploration: Literal["epsilon", "thompson"] = "epsilon",
         thompson_scale: float = 1.0,
+        exploration_hold_mu: float | None = None,
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -229,6 +235,10 @@ class QIGMN(OffPolicyAlgorithm):
         self.q_clip = None if q_clip is None else (float(q_clip[0]), float(q_clip[1]))
         self.exploration = exploration
         self.thompson_scale = thompson_scale
+        self.exploration_hold_mu = exploration_hold_mu
+        # Per-env state of ez-greedy: the held random action and the steps it has left (0: none held).
+        self._held_action: np.ndarray | None = None
+        self._held_steps: np.ndarray | None = None
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
         self.frozen_ = False
@@ -264,6 +274,10 @@ class QIGMN(OffPolicyAlgorithm):
             # Below the freeze threshold, or the model would freeze and unfreeze on the same mean.
             freeze = params["freeze_threshold"]
             checks["unfreeze_threshold"] = bool(np.isfinite(unfreeze)) and freeze is not None and unfreeze < freeze
+        hold = params["exploration_hold_mu"]
+        if hold is not None:
+            # numpy's zeta sampler needs an exponent above 1 (the distribution is not normalisable at 1).
+            checks["exploration_hold_mu"] = isinstance(hold, (int, float)) and bool(np.isfinite(hold)) and hold > 1.0
         q_clip = params["q_clip"]
         if q_clip is not None:
             checks["q_clip"] = len(q_clip) == 2 and bool(np.all(np.isfinite(q_clip))) and q_clip[0] < q_clip[1]
@@ -335,12 +349,38 @@ class QIGMN(OffPolicyAlgorithm):
         else:
             actions, state = self.policy.predict(observation, state, episode_start, deterministic)
         if deterministic or self.exploration_rate <= 0.0:
+            self._held_steps = None  # frozen or greedy: nothing stays held
             return actions, state
         flat = np.atleast_1d(actions).copy()
-        explore = np.random.rand(len(flat)) < self.exploration_rate
-        if explore.any():
-            flat[explore] = np.random.randint(self.policy.n_actions, size=int(explore.sum()))
+        if self.exploration_hold_mu is None:
+            explore = np.random.rand(len(flat)) < self.exploration_rate
+            if explore.any():
+                flat[explore] = np.random.randint(self.policy.n_actions, size=int(explore.sum()))
+        else:
+            flat = self._held_random_actions(flat)
         return (flat if np.ndim(actions) else flat[0]), state
+
+    def _held_random_actions(self, actions: np.ndarray) -> np.ndarray:
+        """ez-greedy: replace ``actions`` (n_envs,) by each env's held random action, if it holds one.
+
+        An env that holds none starts one with probability epsilon: a uniform action and a
+        duration from Zeta(mu), counted down one per call (one call per env step in training).
+        """
+        n = len(actions)
+        if self._held_steps is None or self._held_steps.shape != (n,):
+            self._held_action = np.zeros(n, dtype=actions.dtype)
+            self._held_steps = np.zeros(n, dtype=np.int64)
+        assert self._held_action is not None
+        start = (self._held_steps <= 0) & (np.random.rand(n) < self.exploration_rate)
+        if start.any():
+            k = int(start.sum())
+            self._held_action[start] = np.random.randint(self.policy.n_actions, size=k)
+            self._held_steps[start] = np.random.zipf(self.exploration_hold_mu, size=k)
+        holding = self._held_steps > 0
+        out = actions.copy()
+        out[holding] = self._held_action[holding]
+        self._held_steps[holding] -= 1
+        return out
 
     def _thompson_actions(self, observation: np.ndarray) -> np.ndarray:
         """argmax of one sample of the Q-values from their conditional Gaussian given the state."""
@@ -394,6 +434,8 @@ class QIGMN(OffPolicyAlgorithm):
                     "not stored; the model is unchanged (wrap the env in VecCheckNan to find the cause)."
                 )
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if self._held_steps is not None and self._held_steps.shape == dones.shape:
+            self._held_steps[dones.astype(bool)] = 0  # a held action ends with its episode
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         """Keep the training returns of the freeze rule (paper: early stopping at a reward threshold)."""

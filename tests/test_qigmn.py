@@ -183,6 +183,37 @@ def test_exploration_is_epsilon_greedy() -> None:
     assert 0.2 < np.mean(acted != greedy) < 0.3
 
 
+@pytest.mark.parametrize("mu", [3.5, 4.0])  # finite mean and variance of the hold (mu > 3)
+def test_ez_greedy_holds_zeta_distributed_random_actions(mu: float) -> None:
+    from scipy.special import zeta
+
+    model = QIGMN("CartPole-v1", seed=0, exploration_hold_mu=mu).learn(200)
+    obs = np.zeros((1, 4), dtype=np.float32)
+    greedy = model.predict(obs, deterministic=True)[0]
+    model.exploration_rate = 1.0
+    np.random.seed(0)
+    acted = np.array([model.predict(obs)[0][0] for _ in range(20_000)])
+    # Back-to-back holds of n ~ Zeta(mu) steps with uniform actions of 2: a step starts a new hold with
+    # probability 1 / E[n] (renewal theory), E[n] = zeta(mu - 1) / zeta(mu), and a new hold repeats the
+    # previous action half the time.
+    mean_hold = zeta(mu - 1) / zeta(mu)
+    expected_same = 1.0 - 0.5 / mean_hold
+    assert abs(np.mean(acted[1:] == acted[:-1]) - expected_same) < 0.015  # plain epsilon: 0.5
+    assert model.predict(obs, deterministic=True)[0] == greedy  # a held action never leaks into greedy
+
+
+def test_ez_greedy_hold_ends_with_the_episode() -> None:
+    env = DummyVecEnv([lambda: ChainEnv(length=5)])
+    # Zeta(1.01) holds outlast a 5-step episode almost always (P(n <= 5) < 3%).
+    model = QIGMN(
+        env=env, seed=0, exploration_hold_mu=1.01, exploration_initial_eps=1.0, exploration_final_eps=1.0
+    ).learn(1000)
+    actions = np.array(env.envs[0].unwrapped.actions).reshape(-1, 5)
+    assert np.mean(actions[:, 1:] == actions[:, :-1]) > 0.95
+    # A new episode draws a new action: the same as the last episode's half the time, not always.
+    assert 0.35 < np.mean(actions[1:, 0] == actions[:-1, -1]) < 0.65
+
+
 # ---------------------------------------------------------------------------
 # The single LIFO pass and the target rule, on a hand-made environment
 # ---------------------------------------------------------------------------
@@ -401,6 +432,8 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"novelty": "some"}, "novelty"),
         ({"obs_range": [1.0, 2.0]}, "obs_range"),
         ({"thompson_scale": -0.5}, "thompson_scale"),
+        ({"exploration_hold_mu": 1.0}, "exploration_hold_mu"),
+        ({"exploration_hold_mu": "long"}, "exploration_hold_mu"),
     ],
 )
 def test_bad_hyperparameters(kwargs: dict, match: str) -> None:
