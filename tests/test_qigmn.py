@@ -205,9 +205,7 @@ def test_ez_greedy_holds_zeta_distributed_random_actions(mu: float) -> None:
 def test_ez_greedy_hold_ends_with_the_episode() -> None:
     env = DummyVecEnv([lambda: ChainEnv(length=5)])
     # Zeta(1.01) holds outlast a 5-step episode almost always (P(n <= 5) < 3%).
-    model = QIGMN(
-        env=env, seed=0, exploration_hold_mu=1.01, exploration_initial_eps=1.0, exploration_final_eps=1.0
-    ).learn(1000)
+    QIGMN(env=env, seed=0, exploration_hold_mu=1.01, exploration_initial_eps=1.0, exploration_final_eps=1.0).learn(1000)
     actions = np.array(env.envs[0].unwrapped.actions).reshape(-1, 5)
     assert np.mean(actions[:, 1:] == actions[:, :-1]) > 0.95
     # A new episode draws a new action: the same as the last episode's half the time, not always.
