@@ -523,9 +523,9 @@ def _repair_indefinite(precisions: np.ndarray, log_det: np.ndarray) -> tuple[np.
 
     The update rules keep every precision positive definite in exact
     arithmetic; only rounding at condition numbers near 1e14 (diverging data)
-    can break that.  A batched Cholesky factorisation detects it; a failing
-    component gets its eigenvalues clipped to at least 1e-12 of its largest,
-    and its log-determinant is recomputed from them.
+    can break that.  A component with an eigenvalue at or below 1e-12 of its
+    largest (including a negative one) gets its eigenvalues clipped to that
+    floor, and its log-determinant is recomputed from them.
 
     Parameters
     ----------
@@ -536,14 +536,14 @@ def _repair_indefinite(precisions: np.ndarray, log_det: np.ndarray) -> tuple[np.
     -------
     precisions, log_det, repaired : repaired is a bool mask of shape (K,)
     """
-    try:
-        np.linalg.cholesky(precisions)
-        return precisions, log_det, np.zeros(len(log_det), dtype=bool)
-    except np.linalg.LinAlgError:
-        pass
+    # No Cholesky shortcut: at condition numbers near 1/eps a factorisation can succeed on a matrix
+    # whose smallest eigenvalue has already gone negative, which later breaks the inversion of the
+    # Q block in recall (MountainCar, covariance_rate="per_dim"). The eigenvalues decide.
     eigval, eigvec = np.linalg.eigh(precisions)
     floor = np.maximum(eigval[:, -1:], 1e-300) * 1e-12
     bad = (eigval <= floor).any(axis=1)
+    if not bad.any():
+        return precisions, log_det, bad
     clipped = np.maximum(eigval, floor)
     rebuilt = np.matmul(eigvec * clipped[:, None, :], np.swapaxes(eigvec, 1, 2))
     rebuilt = 0.5 * (rebuilt + np.swapaxes(rebuilt, 1, 2))

@@ -547,6 +547,22 @@ def test_rounding_guard_repairs_an_indefinite_precision() -> None:
     np.testing.assert_allclose(fixed_log_det, [-np.log(24.0), -np.log(4e-12 * 24.0)], rtol=1e-9)
 
 
+def test_rounding_guard_does_not_trust_a_cholesky_that_succeeds_on_an_indefinite_matrix() -> None:
+    """At cond ~1e18 Cholesky can succeed although an eigenvalue is negative (seen on MountainCar)."""
+    from sb3_qigmn.igmn import _repair_indefinite
+
+    Q = np.linalg.qr(np.random.default_rng(0).normal(size=(5, 5)))[0]
+    bad = Q @ np.diag([1.6e7, 3.0, 1.0, 0.5, -1.2e-11]) @ Q.T
+    bad = 0.5 * (bad + bad.T)
+    np.linalg.cholesky(bad)  # the premise: the factorisation alone does not see the problem
+    assert np.linalg.eigvalsh(bad)[0] < 0
+    fixed, fixed_log_det, repaired = _repair_indefinite(bad[None], np.zeros(1))
+    assert repaired.tolist() == [True]
+    eig = np.linalg.eigvalsh(fixed[0])
+    assert eig[0] >= 1e-12 * eig[-1] * (1 - 1e-6)
+    np.testing.assert_allclose(fixed_log_det[0], -np.linalg.slogdet(fixed[0])[1], rtol=1e-6)
+
+
 def test_learn_repairs_a_component_that_rounding_broke() -> None:
     m = IGMN(4, 1.0, beta=1e-6)
     m.partial_fit(np.random.default_rng(0).normal(size=(50, 4)))
