@@ -349,7 +349,8 @@ class QIGMN(OffPolicyAlgorithm):
         else:
             actions, state = self.policy.predict(observation, state, episode_start, deterministic)
         if deterministic or self.exploration_rate <= 0.0:
-            self._held_steps = None  # frozen or greedy: nothing stays held
+            # A hold in progress is left alone: a greedy call (an EvalCallback's, say) must not end the
+            # training episode's hold, and a hold always ends with its episode (_store_transition).
             return actions, state
         flat = np.atleast_1d(actions).copy()
         if self.exploration_hold_mu is None:

@@ -202,6 +202,23 @@ def test_ez_greedy_holds_zeta_distributed_random_actions(mu: float) -> None:
     assert model.predict(obs, deterministic=True)[0] == greedy  # a held action never leaks into greedy
 
 
+def test_ez_greedy_hold_survives_a_greedy_call() -> None:
+    model = QIGMN("CartPole-v1", seed=0, exploration_hold_mu=1.01).learn(200)
+    obs = np.zeros((1, 4), dtype=np.float32)
+    greedy = int(model.predict(obs, deterministic=True)[0][0])
+    model.exploration_rate = 1.0
+    np.random.seed(0)
+    # Zeta(1.01) holds last far beyond 40 steps (P(n <= 40) < 5%): find one that holds the non-greedy action.
+    for _ in range(100):
+        first = int(model.predict(obs)[0][0])
+        if first != greedy and int(model.predict(obs)[0][0]) == first:
+            break
+    assert first != greedy
+    for _ in range(20):  # e.g. an evaluation callback acting greedily between training steps
+        assert int(model.predict(obs, deterministic=True)[0][0]) == greedy
+    assert [int(model.predict(obs)[0][0]) for _ in range(20)] == [first] * 20
+
+
 def test_ez_greedy_hold_ends_with_the_episode() -> None:
     env = DummyVecEnv([lambda: ChainEnv(length=5)])
     # Zeta(1.01) holds outlast a 5-step episode almost always (P(n <= 5) < 3%).
