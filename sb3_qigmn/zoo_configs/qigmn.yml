@@ -24,13 +24,13 @@
 # Sixth sweep (CartPole-v1 only, fresh tuning seeds 300-334, 300 episodes): epsilon from 0.1 to 0 over
 # the first 10% of training instead of none: 8/15 and 15/20 solved on seeds 300-314 and 315-334, against
 # 5/15 and 12/20 (a constant 0.02: 5/15 on 300-314).
-# Seventh sweep (CartPole-v0 only, fresh tuning seeds 335-374, 300 episodes): epsilon from 0.1 to 0 over
+# Seventh sweep (CartPole-v0 only, fresh tuning seeds 335-394, 300 episodes): epsilon from 0.1 to 0 over
 # the first 5% of training instead of none: 17/20, 17/20 and 17/20 solved on seeds 335-354, 355-374 and
 # 375-394, median episodes 40.5, 61 and 66.5, against 15/20, 15/20 and 19/20, medians 75, 102 and 71.5
 # (pooled: 51/60, median 58, against 49/60, median 73; over the first 10%: 16/20, median 77, on 335-354).
 # On the reported seeds 100-109 it did worse (9/10, median >46, against 9/10, median 21): reported, not
 # tuned on. CartPole-v1 on seeds 335-354 kept its config (14/20, median 88.5) against min_shrink 0.5
-# (12/20) and alpha annealed linearly to 0 (8/20).
+# (12/20), alpha annealed linearly to 0 (8/20) and the other variants in docs/tuning.md.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
