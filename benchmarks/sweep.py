@@ -13,6 +13,7 @@ training return of its first and last 100 episodes.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 import time
@@ -26,11 +27,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from episodes_to_solve import parse_seeds  # noqa: E402
 
 
-def run(job: tuple[str, dict[str, Any], int, int]) -> dict[str, Any]:
-    env_id, kwargs, seed, max_episodes = job
+def _model_class(spec: str) -> type:
+    """``"module:Name"`` (e.g. ``sb3_qigmn:QIGMN``, or a benchmark script's subclass) to the class."""
+    module, _, name = spec.partition(":")
+    if not name:
+        raise ValueError(f"--model-class must be 'module:ClassName', got {spec!r}")
+    return getattr(importlib.import_module(module), name)
+
+
+def run(job: tuple[str, dict[str, Any], int, int, str]) -> dict[str, Any]:
+    env_id, kwargs, seed, max_episodes, model_class = job
     import torch
 
-    from sb3_qigmn import QIGMN
     from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_before_solve
 
     torch.set_num_threads(1)
@@ -45,7 +53,7 @@ def run(job: tuple[str, dict[str, Any], int, int]) -> dict[str, Any]:
         if kind != "lin":
             raise ValueError(f"unknown learning_rate schedule {kwargs['learning_rate']!r}; only 'lin_<value>'")
         kwargs["learning_rate"] = linear_schedule(float(initial))
-    model = QIGMN(env_id, seed=seed, **kwargs)
+    model = _model_class(model_class)(env_id, seed=seed, **kwargs)
     recorder = EpisodeRecorder(max_episodes, threshold, 100, stop_when_solved=True)
     start = time.perf_counter()
     model.learn(steps, callback=recorder)
@@ -66,10 +74,16 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", default=["0-2"])
     parser.add_argument("--max-episodes", type=int, default=200)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument(
+        "--model-class",
+        default="sb3_qigmn:QIGMN",
+        help="module:ClassName of a QIGMN (sub)class; benchmarks/ is importable (e.g. thaw_levers:ThawQIGMN)",
+    )
     args = parser.parse_args()
     configs = [json.loads(c) for c in args.configs]
+    _model_class(args.model_class)  # a bad spec fails here, before any worker starts
     seeds = parse_seeds(args.seeds)
-    jobs = [(args.env, c, s, args.max_episodes) for c in configs for s in seeds]
+    jobs = [(args.env, c, s, args.max_episodes, args.model_class) for c in configs for s in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(run, jobs))
     for i, config in enumerate(configs):

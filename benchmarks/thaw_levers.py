@@ -1,0 +1,60 @@
+"""Two thaw levers for CartPole-v1, tried on tuning seeds and not adopted (docs/tuning.md).
+
+A QIGMN subclass for ``benchmarks/sweep.py --model-class thaw_levers:ThawQIGMN``, kept so that the
+figures in docs/tuning.md can be reproduced; the package does not ship either lever.
+
+- ``thaw_restore``: keep a copy of the best frozen model, scored by the mean training return over the
+  episodes it played frozen. When a thaw ends a spell that scored lower, learning resumes from that
+  copy instead of from the model that just failed.
+- ``thaw_lr_decay``: multiply alpha (the Q-dims rate, ``learning_rate``) by this factor at every thaw,
+  so each relearning disturbs the model less than the one before.
+
+    python benchmarks/sweep.py --env CartPole-v1 --seeds 395-414 --max-episodes 300 --workers 2 \\
+        --model-class thaw_levers:ThawQIGMN "<the zoo entry as JSON, with {\"thaw_restore\": true}>"
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+
+from sb3_qigmn import QIGMN
+from sb3_qigmn.igmn import IGMN
+
+
+class ThawQIGMN(QIGMN):
+    """QIGMN with the two thaw levers above (both off by default: then it is QIGMN)."""
+
+    def __init__(self, *args: Any, thaw_restore: bool = False, thaw_lr_decay: float | None = None, **kwargs: Any):
+        if thaw_lr_decay is not None and not 0.0 < thaw_lr_decay <= 1.0:
+            raise ValueError(f"thaw_lr_decay must be in (0, 1], got {thaw_lr_decay!r}")
+        self.thaw_restore = thaw_restore
+        self.thaw_lr_decay = thaw_lr_decay
+        self._spell_returns: list[float] = []  # training returns of the episodes played in this frozen spell
+        self._best_frozen: tuple[float, IGMN] | None = None  # (spell score, copy of that frozen model)
+        super().__init__(*args, **kwargs)
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        was_frozen = self.frozen_
+        super()._update_info_buffer(infos, dones)
+        if was_frozen:
+            self._spell_returns += [float(info["episode"]["r"]) for info in infos if "episode" in info]
+        if was_frozen and not self.frozen_:
+            self._on_thaw(float(np.mean(self._spell_returns)))
+            self._spell_returns = []
+
+    def _on_thaw(self, score: float) -> None:
+        """Apply the levers once the spell that scored ``score`` has ended."""
+        assert self.igmn is not None
+        if self.thaw_restore:
+            if self._best_frozen is not None and self._best_frozen[0] > score:
+                # No learning happens while frozen, so the copy is the model as it was frozen.
+                self.igmn = copy.deepcopy(self._best_frozen[1])
+                self.policy.set_estimator(self.igmn)
+            else:
+                self._best_frozen = (score, copy.deepcopy(self.igmn))
+        if self.thaw_lr_decay is not None:
+            alpha = float(self.lr_schedule(self._current_progress_remaining)) * self.thaw_lr_decay
+            self.lr_schedule = lambda _progress: alpha
