@@ -107,6 +107,10 @@ class QIGMN(OffPolicyAlgorithm):
     :param unfreeze_threshold: beyond the paper: once frozen, learning (and the exploration
         schedule) resume when the mean of the last ``freeze_window`` training returns falls below
         it; it must lie below ``freeze_threshold``. None (default): a freeze is final, as in the paper.
+    :param restart_episodes: beyond the paper: when this many training episodes in a row end with the
+        model not frozen, the estimator is discarded and a new one is built (exploration keeps its
+        schedule; the episode just ended is learned into the new one). A frozen episode resets the
+        count. Needs ``freeze_threshold``. None (default): never restart.
     :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
     :param q_clip: ``(low, high)`` bounds for the Q-learning targets, e.g.
         ``(r_min / (1 - gamma), r_max / (1 - gamma))``: guards against the
@@ -167,6 +171,7 @@ class QIGMN(OffPolicyAlgorithm):
         freeze_threshold: float | None = None,
         freeze_window: int = 100,
         unfreeze_threshold: float | None = None,
+        restart_episodes: int | None = None,
         replay_order: ReplayOrder = "lifo",
         q_clip: Sequence[float] | None = None,
         exploration: Literal["epsilon", "thompson"] = "epsilon",
@@ -231,6 +236,9 @@ class QIGMN(OffPolicyAlgorithm):
         self.freeze_threshold = freeze_threshold
         self.freeze_window = freeze_window
         self.unfreeze_threshold = unfreeze_threshold
+        self.restart_episodes = restart_episodes
+        self.n_restarts_ = 0
+        self._episodes_unfrozen = 0  # training episodes in a row that ended not frozen (restart_episodes)
         self.replay_order = replay_order
         self.q_clip = None if q_clip is None else (float(q_clip[0]), float(q_clip[1]))
         self.exploration = exploration
@@ -274,6 +282,12 @@ class QIGMN(OffPolicyAlgorithm):
             # Below the freeze threshold, or the model would freeze and unfreeze on the same mean.
             freeze = params["freeze_threshold"]
             checks["unfreeze_threshold"] = bool(np.isfinite(unfreeze)) and freeze is not None and unfreeze < freeze
+        restart = params["restart_episodes"]
+        if restart is not None:
+            # Without a freeze rule nothing ever resets the count: the model would restart every N episodes.
+            checks["restart_episodes"] = (
+                isinstance(restart, (int, np.integer)) and restart >= 1 and params["freeze_threshold"] is not None
+            )
         hold = params["exploration_hold_mu"]
         if hold is not None:
             # numpy's zeta sampler needs an exponent above 1 (the distribution is not normalisable at 1).
@@ -445,6 +459,11 @@ class QIGMN(OffPolicyAlgorithm):
             episode = info.get("episode")
             if episode is not None:
                 self._train_returns.append(float(episode["r"]))
+        self._update_freeze()
+        self._count_for_restart(sum("episode" in info for info in infos))
+
+    def _update_freeze(self) -> None:
+        """Freeze (or thaw) on the mean of the last ``freeze_window`` training returns."""
         if self.freeze_threshold is None or len(self._train_returns) < self.freeze_window:
             return
         mean_return = float(np.mean(self._train_returns))
@@ -458,6 +477,26 @@ class QIGMN(OffPolicyAlgorithm):
             if self.verbose >= 1:
                 print(f"QIGMN: unfrozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
 
+    def _count_for_restart(self, n_episodes: int) -> None:
+        """Restart the estimator after ``restart_episodes`` episodes in a row that ended not frozen.
+
+        Why: on CartPole a run either reaches a policy that holds (and freezes) early, or it keeps
+        learning with hundreds of components and rarely recovers; a fresh model has the early
+        chance again (docs/tuning.md).
+        """
+        if self.restart_episodes is None:
+            return
+        for _ in range(n_episodes):
+            self._episodes_unfrozen = 0 if self.frozen_ else self._episodes_unfrozen + 1
+            if self._episodes_unfrozen >= self.restart_episodes:
+                self.igmn = self._build_estimator()
+                self.policy.set_estimator(self.igmn)
+                self._train_returns.clear()  # the freeze rule judges the new model on its own returns
+                self._episodes_unfrozen = 0
+                self.n_restarts_ += 1
+                if self.verbose >= 1:
+                    print(f"QIGMN: restarted at step {self.num_timesteps} ({self.restart_episodes} episodes unfrozen)")
+
     # --------------------------------------------------------------- learning
     def train(self, gradient_steps: int, batch_size: int) -> None:
         """Learn every stack that is ready (full, or its episode ended), once, then empty it."""
@@ -466,6 +505,8 @@ class QIGMN(OffPolicyAlgorithm):
             if not self.frozen_:
                 self._learn_stack(stack)
         self.logger.record("train/frozen", int(self.frozen_))
+        if self.restart_episodes is not None:
+            self.logger.record("train/n_restarts", self.n_restarts_)
 
     def _learn_stack(self, stack: StackContents) -> None:
         """One single pass over a popped stack (Algorithm 4's replay, section 5).

@@ -411,6 +411,53 @@ def test_no_freeze_below_threshold() -> None:
     assert not model.frozen_
 
 
+def test_restart_after_restart_episodes_unfrozen_episodes() -> None:
+    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=4)
+    _episode_ends(model, [])  # SB3's episode buffers, no episode ended
+    first = model.igmn
+    first.learn(np.zeros(6))  # a component, so a new estimator is told apart from the old
+    _episode_ends(model, [10.0, 10.0, 10.0])
+    assert model.igmn is first and model.n_restarts_ == 0
+    _episode_ends(model, [10.0])  # the fourth in a row not frozen
+    assert model.n_restarts_ == 1 and model.igmn is not first and model.igmn.n_components_ == 0
+    assert model.policy.igmn is model.igmn  # the policy acts with the new model
+    assert len(model._train_returns) == 0  # the freeze rule judges the new model on its own returns
+    _episode_ends(model, [10.0, 10.0, 10.0, 10.0])
+    assert model.n_restarts_ == 2
+
+
+def test_a_frozen_episode_resets_the_restart_count() -> None:
+    model = QIGMN(
+        "CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, unfreeze_threshold=300.0, restart_episodes=5
+    )
+    # 2 unfrozen, then frozen by the third (mean 466.7) and 3 more frozen, then thawed (mean 40)
+    _episode_ends(model, [400.0, 500.0, 500.0, 500.0, 500.0, 500.0, 10.0, 10.0, 100.0])
+    assert not model.frozen_ and model.n_restarts_ == 0
+    _episode_ends(model, [10.0, 10.0, 10.0, 10.0])  # the 5th unfrozen episode since the freeze ended
+    assert model.n_restarts_ == 1
+
+
+def test_restart_survives_save_and_load(tmp_path: Path) -> None:
+    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=3)
+    _episode_ends(model, [10.0, 10.0, 10.0, 10.0])
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    assert loaded.restart_episodes == 3 and loaded.n_restarts_ == 1 and loaded._episodes_unfrozen == 1
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"restart_episodes": 0, "freeze_threshold": 450.0},
+        {"restart_episodes": 2.5, "freeze_threshold": 450.0},
+        {"restart_episodes": 50},  # no freeze rule: nothing would ever reset the count
+    ],
+)
+def test_bad_restart_episodes(kwargs: dict) -> None:
+    with pytest.raises(ValueError, match="restart_episodes"):
+        QIGMN("CartPole-v1", **kwargs)
+
+
 # ---------------------------------------------------------------------------
 # Bad input
 # ---------------------------------------------------------------------------

@@ -29,7 +29,8 @@
 # 375-394, median episodes 40.5, 61 and 66.5, against 15/20, 15/20 and 19/20, medians 75, 102 and 71.5
 # (pooled: 51/60, median 58, against 49/60, median 73; over the first 10%: 16/20, median 77, on 335-354).
 # On the reported seeds 100-109 it did worse (9/10, median >46, against 9/10, median 21): reported, not
-# tuned on. CartPole-v1 on seeds 335-354 kept its config (14/20, median 88.5) against min_shrink 0.5
+# tuned on. A fourth set afterwards (seeds 395-414): 17/20, median 98, against 16/20, median 81.5; kept,
+# as the evidence is even (68/80 against 65/80 over the four sets). CartPole-v1 on seeds 335-354 kept its config (14/20, median 88.5) against min_shrink 0.5
 # (12/20), alpha annealed linearly to 0 (8/20) and the other variants in docs/tuning.md.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
