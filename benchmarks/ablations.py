@@ -37,9 +37,13 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "random": ("single pass in random order", {"replay_order": "random"}),
     "no-alpha": ("no separate rate for the Q dims (p/sp everywhere)", {"separate_q_rate": False}),
     "alpha-schedule": ("alpha annealed linearly to 0 (zoo 'lin_' schedule)", {"learning_rate": "lin_{lr}"}),
-    # No freeze means nothing to unfreeze either (QIGMN refuses an unfreeze_threshold without a freeze).
-    "no-freeze": ("no freeze-on-threshold", {"freeze_threshold": None, "unfreeze_threshold": None}),
+    # No freeze means nothing to unfreeze or to count restarts by (QIGMN refuses both without a freeze).
+    "no-freeze": (
+        "no freeze-on-threshold",
+        {"freeze_threshold": None, "unfreeze_threshold": None, "restart_episodes": None},
+    ),
     "no-unfreeze": ("a freeze is final (paper): no unfreeze_threshold", {"unfreeze_threshold": None}),
+    "no-restart": ("no restart of the estimator after episodes unfrozen", {"restart_episodes": None}),
     "novelty-all": ("novelty test on all observed dims (paper)", {"novelty": "all"}),
     "posterior-all": ("update posteriors from all observed dims (paper)", {"posterior": "all"}),
     "missing-keep": (
