@@ -36,7 +36,7 @@
 # training episodes in a row ending unfrozen (restart_episodes): 15/20, 13/20 and 15/20 solved on seeds
 # 395-414, 415-434 and 435-454, median episodes 108.5, 137.5 and 96.5, against 12/20, 12/20 and 13/20,
 # medians 159, 157 and 128.5 (pooled 43/60 against 37/60). After 50 episodes: 15/20 and 10/20 on the
-# first two sets.
+# first two sets. A fourth set afterwards (seeds 455-474): 12/20, median 168.5, against 11/20, median 135.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
