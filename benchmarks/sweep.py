@@ -13,7 +13,6 @@ training return of its first and last 100 episodes.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 import time
@@ -28,11 +27,15 @@ from episodes_to_solve import parse_seeds  # noqa: E402
 
 
 def _model_class(spec: str) -> type:
-    """``"module:Name"`` (e.g. ``sb3_qigmn:QIGMN``, or a benchmark script's subclass) to the class."""
-    module, _, name = spec.partition(":")
-    if not name:
-        raise ValueError(f"--model-class must be 'module:ClassName', got {spec!r}")
-    return getattr(importlib.import_module(module), name)
+    """``"module.Name"`` (e.g. ``sb3_qigmn.QIGMN``, or a benchmark script's subclass) to the class.
+
+    The zoo's dotted form, resolved by rl_zoo3's own ``get_class_by_name``.
+    """
+    from rl_zoo3.utils import get_class_by_name
+
+    if "." not in spec:  # rl_zoo3 would fail with "Empty module name"
+        raise ValueError(f"--model-class must be 'module.ClassName', got {spec!r}")
+    return get_class_by_name(spec)
 
 
 def run(job: tuple[str, dict[str, Any], int, int, str]) -> dict[str, Any]:
@@ -76,8 +79,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument(
         "--model-class",
-        default="sb3_qigmn:QIGMN",
-        help="module:ClassName of a QIGMN (sub)class; benchmarks/ is importable (e.g. thaw_levers:ThawQIGMN)",
+        default="sb3_qigmn.QIGMN",
+        help="module.ClassName of a QIGMN (sub)class; benchmarks/ is importable (e.g. thaw_levers.ThawQIGMN)",
     )
     args = parser.parse_args()
     configs = [json.loads(c) for c in args.configs]

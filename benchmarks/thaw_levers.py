@@ -1,6 +1,6 @@
 """Two thaw levers for CartPole-v1, tried on tuning seeds and not adopted (docs/tuning.md).
 
-A QIGMN subclass for ``benchmarks/sweep.py --model-class thaw_levers:ThawQIGMN``, kept so that the
+A QIGMN subclass for ``benchmarks/sweep.py --model-class thaw_levers.ThawQIGMN``, kept so that the
 figures in docs/tuning.md can be reproduced; the package does not ship either lever.
 
 - ``thaw_restore``: keep a copy of the best frozen model, scored by the mean training return over the
@@ -10,7 +10,7 @@ figures in docs/tuning.md can be reproduced; the package does not ship either le
   so each relearning disturbs the model less than the one before.
 
     python benchmarks/sweep.py --env CartPole-v1 --seeds 395-414 --max-episodes 300 --workers 2 \\
-        --model-class thaw_levers:ThawQIGMN "<the zoo entry as JSON, with {\"thaw_restore\": true}>"
+        --model-class thaw_levers.ThawQIGMN "<the zoo entry as JSON, with {\"thaw_restore\": true}>"
 """
 
 from __future__ import annotations

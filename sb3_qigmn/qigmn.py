@@ -455,12 +455,14 @@ class QIGMN(OffPolicyAlgorithm):
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         """Keep the training returns of the freeze rule (paper: early stopping at a reward threshold)."""
         super()._update_info_buffer(infos, dones)
+        n_ended = 0
         for info in infos:
             episode = info.get("episode")
             if episode is not None:
                 self._train_returns.append(float(episode["r"]))
+                n_ended += 1
         self._update_freeze()
-        self._count_for_restart(sum("episode" in info for info in infos))
+        self._count_for_restart(n_ended)
 
     def _update_freeze(self) -> None:
         """Freeze (or thaw) on the mean of the last ``freeze_window`` training returns."""
