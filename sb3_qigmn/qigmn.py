@@ -6,6 +6,7 @@ Models" (``shared/paper``), Algorithm 4 and section 5.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections import deque
 from collections.abc import Sequence
@@ -32,6 +33,20 @@ SelfQIGMN = TypeVar("SelfQIGMN", bound="QIGMN")
 # A bound at or beyond this magnitude is treated as "unbounded" (some envs use
 # float32 max instead of inf).
 _UNBOUNDED = 1e30
+# IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
+_IGMN_KWARGS_SET_BY_QIGMN = {
+    "dim": "the observation and action spaces fix it",
+    "sigma_ini": "use QIGMN(delta=..., obs_range=..., q_std_ini=...)",
+    "beta": "use QIGMN(beta=...)",
+    "novelty_dims": "use QIGMN(novelty='state' | 'all')",
+    "posterior_dims": "use QIGMN(posterior='state' | 'all')",
+    "alpha_dims": "use QIGMN(separate_q_rate=...)",
+    "alpha": "use QIGMN(learning_rate=...)",
+    "mean_ini": "use QIGMN(q_init=...)",
+    "max_components": "use QIGMN(max_components=...)",
+    "v_min": "use QIGMN(v_min=...)",
+    "sp_min": "use QIGMN(sp_min=...)",
+}
 
 
 def _resolve_policy_and_env(
@@ -301,6 +316,22 @@ class QIGMN(OffPolicyAlgorithm):
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"invalid QIGMN hyperparameter {name}={params[name]!r}")
+        QIGMN._check_igmn_kwargs(params["igmn_kwargs"] or {})
+
+    @staticmethod
+    def _check_igmn_kwargs(igmn_kwargs: dict[str, Any]) -> None:
+        """ValueError for an ``igmn_kwargs`` key that IGMN does not take or that QIGMN sets itself.
+
+        Without it the mistake surfaces as a TypeError from inside ``_setup_model`` (or, for a
+        misspelt key, only when the estimator is built), which names neither the cause nor the fix.
+        """
+        accepted = set(inspect.signature(IGMN.__init__).parameters) - {"self"}
+        for key in igmn_kwargs:
+            if key in _IGMN_KWARGS_SET_BY_QIGMN:
+                hint = _IGMN_KWARGS_SET_BY_QIGMN[key]
+                raise ValueError(f"igmn_kwargs key {key!r} is set by QIGMN itself: {hint}")
+            if key not in accepted:
+                raise ValueError(f"igmn_kwargs key {key!r} is not an IGMN argument; IGMN takes {sorted(accepted)}")
 
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:

@@ -496,6 +496,10 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"thompson_scale": -0.5}, "thompson_scale"),
         ({"exploration_hold_mu": 1.0}, "exploration_hold_mu"),
         ({"exploration_hold_mu": "long"}, "exploration_hold_mu"),
+        # QIGMN's own argument, passed through igmn_kwargs: was a bare TypeError from inside _setup_model
+        ({"igmn_kwargs": {"max_components": 1}}, r"'max_components' is set by QIGMN.*QIGMN\(max_components="),
+        ({"igmn_kwargs": {"mean_ini": 1.0}}, r"'mean_ini' is set by QIGMN.*q_init"),
+        ({"igmn_kwargs": {"covarience_rate": "min"}}, "'covarience_rate' is not an IGMN argument"),
     ],
 )
 def test_bad_hyperparameters(kwargs: dict, match: str) -> None:
