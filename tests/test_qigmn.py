@@ -437,6 +437,21 @@ def test_a_frozen_episode_resets_the_restart_count() -> None:
     assert model.n_restarts_ == 1
 
 
+def test_restart_counts_the_episodes_of_every_env_and_keeps_their_stacks() -> None:
+    # Two envs whose 4-step episodes end together: 2 episodes end at env steps 4, 8 and 12, counted
+    # in one shared count (SB3's num_timesteps counts both envs: 8 per 4 env steps).
+    env = make_vec_env(lambda: ChainEnv(length=4), n_envs=2, seed=0)
+    model = QIGMN(env=env, buffer_size=10, seed=0, freeze_threshold=1e4, restart_episodes=3)
+    model.learn(16)  # the 3rd episode (env step 8) restarts, the 4th starts the new count
+    assert model.n_restarts_ == 1 and model._episodes_unfrozen == 1
+    model.learn(8, reset_num_timesteps=False)  # 6 episodes: the second restart, at env step 12
+    assert model.n_restarts_ == 2 and model._episodes_unfrozen == 0
+    # The restart comes before the stacks of the ending episodes are learned: the new model holds
+    # exactly those 2 x 4 transitions, one IGMN update or creation each, from both envs.
+    assert model.igmn.n_updates_ + model.igmn.n_created_ == 8
+    assert model.replay_buffer.size() == 0
+
+
 def test_restart_survives_save_and_load(tmp_path: Path) -> None:
     model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=3)
     _episode_ends(model, [10.0, 10.0, 10.0, 10.0])
