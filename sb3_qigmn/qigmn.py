@@ -146,7 +146,8 @@ class QIGMN(OffPolicyAlgorithm):
         a new draw every step.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, and ``missing_covariance`` / ``covariance_rate``, which
-        default here to ``"impute"`` / ``"min"``: see docs/design.md).
+        default here to ``"impute"`` / ``"min"``: see docs/design.md). Keys that QIGMN derives
+        from its own arguments (``max_components``, ``mean_ini``, ``sigma_ini``, ...) raise a ValueError.
     :param stats_window_size: window of the rollout/* logging means.
     :param tensorboard_log: the log location for tensorboard (if None, no logging).
     :param policy_kwargs: extra arguments for the policy (it takes none of its own).
