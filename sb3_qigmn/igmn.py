@@ -588,6 +588,32 @@ def _conditional_terms(
     return means[:, :n_in], means[:, n_in:], prec_i, log_det + lam_tt_log_det, regression, cond_cov
 
 
+def _moment_match(means: np.ndarray, covs: np.ndarray, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """One Gaussian with the mean and covariance of a weighted mixture (merging components).
+
+    Parameters
+    ----------
+    means : ndarray of shape (M, D)
+    covs : ndarray of shape (M, D, D)
+    sp : ndarray of shape (M,)
+        Posterior sums; the mixture weights are ``sp / sp.sum()``.
+
+    Returns
+    -------
+    mean : ndarray of shape (D,)
+    cov : ndarray of shape (D, D)
+        Law of total covariance: ``sum_k w_k (C_k + d_k d_k^T)``, ``d_k = mu_k - mean``.
+    sp : float
+        ``sp.sum()``.
+    """
+    total = float(sp.sum())
+    w = sp / total
+    mean = w @ means
+    d = means - mean
+    cov = np.einsum("k,kij->ij", w, covs) + np.einsum("k,ki,kj->ij", w, d, d)
+    return mean, 0.5 * (cov + cov.T), total
+
+
 class _Background(NamedTuple):
     """A flat pseudo-component of the conditional (``IGMN(background_weight=...)``).
 
@@ -777,6 +803,12 @@ class IGMN:
     max_components : int, optional
         Cap on the number of components; at the cap a novel point updates
         the existing components instead of creating one.
+    merge_threshold : float, optional
+        Beyond the paper (its section 6 names overlapping components as the cause of catastrophic
+        forgetting): :meth:`merge_overlapping` merges two components when each one's mean lies
+        within ``merge_threshold`` times the novelty threshold ``chi2.ppf(1 - beta, df)`` of the
+        other, in squared Mahalanobis distance over the novelty dims. 1 merges a pair exactly when
+        neither mean would be novel to the other component. None (default): never merge.
     check_pd : bool, default=True
         Rounding guard: Cholesky-check every updated precision (one batched
         LAPACK call, O(K D^3 / 3)) and repair a component that rounding made
@@ -800,8 +832,8 @@ class IGMN:
     priors_ : ndarray of shape (K,)
         ``sp_ / sp_.sum()`` (eq. 13).
     n_components_ : int
-    n_created_, n_pruned_, n_updates_, n_pd_clipped_, n_rejected_, n_repaired_ : int
-        Counters: components created and pruned, update steps, component
+    n_created_, n_pruned_, n_merged_, n_updates_, n_pd_clipped_, n_rejected_, n_repaired_ : int
+        Counters: components created, pruned and merged away, update steps, component
         updates whose downdate the PD rule shortened, component updates
         rejected as non-finite (overflowing data), and components repaired by
         the rounding guard.
@@ -827,6 +859,7 @@ class IGMN:
         max_components: int | None = None,
         v_min: float | None = None,
         sp_min: float | None = None,
+        merge_threshold: float | None = None,
         check_pd: bool = True,
     ) -> None:
         self.dim = dim
@@ -846,6 +879,7 @@ class IGMN:
         self.max_components = max_components
         self.v_min = v_min
         self.sp_min = sp_min
+        self.merge_threshold = merge_threshold
         self.check_pd = check_pd
         self._check_parameters()
         self.means_ = np.empty((0, dim))
@@ -855,6 +889,7 @@ class IGMN:
         self.v_ = np.empty(0)
         self.n_created_ = 0
         self.n_pruned_ = 0
+        self.n_merged_ = 0
         self.n_updates_ = 0
         self.n_pd_clipped_ = 0
         self.n_rejected_ = 0
@@ -905,6 +940,13 @@ class IGMN:
             not isinstance(self.max_components, (int, np.integer)) or self.max_components < 1
         ):
             raise ValueError(f"max_components must be a positive integer or None, got {self.max_components!r}")
+        if self.merge_threshold is not None and not (
+            isinstance(self.merge_threshold, (float, int, np.floating, np.integer))
+            and not isinstance(self.merge_threshold, bool)
+            and math.isfinite(self.merge_threshold)
+            and self.merge_threshold > 0.0
+        ):
+            raise ValueError(f"merge_threshold must be a finite number > 0 or None, got {self.merge_threshold!r}")
         if (self.v_min is None) != (self.sp_min is None):
             raise ValueError("pruning needs both v_min and sp_min (or neither)")
         self._novelty_mask = _as_index_mask(self.novelty_dims, dim, "novelty_dims")
@@ -1381,6 +1423,68 @@ class IGMN:
             self.v_ = self.v_[keep]
             self.n_pruned_ += int(remove.sum())
 
+    def merge_overlapping(self) -> int:
+        """Merge pairs of overlapping components (``merge_threshold``); a no-op when it is None.
+
+        Each component takes part in at most one merge per call, closest pairs first, so a
+        call is one O(K^2 d^2 + K D^3) pass; calling it again (QIGMN does after every stack)
+        continues where overlaps remain. A merged pair is replaced by the moment match of the
+        two-component mixture they form, weighted by their posterior sums: ``sp = sp_a + sp_b``,
+        ``mu = w_a mu_a + w_b mu_b`` and ``C = sum_k w_k (C_k + (mu_k - mu)(mu_k - mu)^T)``
+        with ``w_k = sp_k / sp``, the age the larger of the two.
+
+        Returns
+        -------
+        n_merged : int
+            Components removed by this call.
+        """
+        if self.merge_threshold is None or self.n_components_ < 2:
+            return 0
+        pairs = self._overlapping_pairs()
+        if not pairs:
+            return 0
+        covs = np.linalg.inv(self.precisions_)  # (K, D, D)
+        means, sp, v = self.means_.copy(), self.sp_.copy(), self.v_.copy()
+        removed = np.zeros(self.n_components_, dtype=bool)
+        for a, b in pairs:
+            means[a], covs[a], sp[a] = _moment_match(means[[a, b]], covs[[a, b]], sp[[a, b]])
+            v[a] = max(v[a], v[b])
+            removed[b] = True
+        merged = np.array(sorted({a for a, _ in pairs}))
+        precisions = self.precisions_.copy()  # replaced, never written into: the recall cache relies on it
+        log_dets = self.log_det_covariances_.copy()
+        precisions[merged] = np.linalg.inv(covs[merged])
+        precisions[merged] = 0.5 * (precisions[merged] + np.swapaxes(precisions[merged], 1, 2))
+        log_dets[merged] = np.linalg.slogdet(covs[merged])[1]
+        keep = ~removed
+        self.means_, self.precisions_, self.log_det_covariances_ = means[keep], precisions[keep], log_dets[keep]
+        self.sp_, self.v_ = sp[keep], v[keep]
+        n_merged = int(removed.sum())
+        self.n_merged_ += n_merged
+        return n_merged
+
+    def _overlapping_pairs(self) -> list[tuple[int, int]]:
+        """Disjoint pairs ``(a, b)``, ``a < b``, closer than the merge threshold, closest first."""
+        nov = self._full_novelty_keep
+        df = int(nov.sum())
+        # The novelty-dims marginal of each component: its covariance block, inverted.
+        cov_nov = np.linalg.inv(self.precisions_)[:, nov][:, :, nov]  # (K, d, d)
+        prec_nov = np.linalg.inv(cov_nov)
+        mu = self.means_[:, nov]
+        diff = mu[None, :, :] - mu[:, None, :]  # diff[j, k] = mu_k - mu_j, (K, K, d)
+        d2 = np.einsum("jkn,jnm,jkm->jk", diff, prec_nov, diff)  # mu_k under component j
+        d2 = np.maximum(d2, d2.T)  # each mean must lie inside the other's boundary
+        limit = float(self.merge_threshold) * _novelty_threshold(float(self.beta), df)
+        rows, cols = np.nonzero(np.triu(d2 < limit, k=1))
+        pairs: list[tuple[int, int]] = []
+        used: set[int] = set()
+        for i in np.argsort(d2[rows, cols], kind="stable"):
+            a, b = int(rows[i]), int(cols[i])
+            if a not in used and b not in used:
+                pairs.append((a, b))
+                used.update((a, b))
+        return pairs
+
     # ------------------------------------------------------------------ recall
     def recall(
         self,
@@ -1528,6 +1632,8 @@ class IGMN:
 
     def __setstate__(self, state: dict) -> None:
         state.setdefault("background_weight", 0.0)  # pickles from before the option: off, as they were
+        state.setdefault("merge_threshold", None)
+        state.setdefault("n_merged_", 0)
         self.__dict__.update(state)
         derived = {"_checked_rates", "_no_missing", "_max_precision_min", "_full_posterior_key"}
         if not derived <= state.keys():  # an earlier version's pickle: derive them

@@ -145,7 +145,8 @@ class QIGMN(OffPolicyAlgorithm):
         longer) or until the episode ends. Must be > 1. None (default): plain epsilon-greedy,
         a new draw every step.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
-        ``min_shrink``, ``variance_floor``, and ``missing_covariance`` / ``covariance_rate``, which
+        ``min_shrink``, ``variance_floor``, ``merge_threshold`` (applied after every stack), and
+        ``missing_covariance`` / ``covariance_rate``, which
         default here to ``"impute"`` / ``"min"``: see docs/design.md). Keys that QIGMN derives
         from its own arguments (``max_components``, ``mean_ini``, ``sigma_ini``, ...) raise a ValueError.
     :param stats_window_size: window of the rollout/* logging means.
@@ -582,6 +583,11 @@ class QIGMN(OffPolicyAlgorithm):
             targets[i] = x[i, state_dim + actions[i]] = target
             learn(x[i], check_input=False)
         self._n_updates += n
+        # igmn_kwargs merge_threshold (beyond the paper): overlaps the pass made are merged once per stack,
+        # not per row, as the check is O(K^2) and a stack is where the model is used again for acting.
+        if self.igmn.merge_threshold is not None:
+            self.igmn.merge_overlapping()
+            self.logger.record("igmn/components_merged", self.igmn.n_merged_)
         self._last_td_error = float(np.mean(np.abs(targets - q_before)))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/td_error", self._last_td_error)

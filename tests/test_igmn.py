@@ -419,6 +419,9 @@ def test_bad_batch_is_rejected_before_any_row_is_learned() -> None:
         ({"background_weight": -1.0}, "background_weight"),
         ({"background_weight": float("nan")}, "background_weight"),
         ({"background_weight": "1"}, "background_weight"),
+        ({"merge_threshold": 0.0}, "merge_threshold"),
+        ({"merge_threshold": float("inf")}, "merge_threshold"),
+        ({"merge_threshold": True}, "merge_threshold"),
     ],
 )
 def test_bad_parameters_raise(kwargs: dict, match: str) -> None:
@@ -644,6 +647,8 @@ def test_unpickles_a_model_saved_without_the_newer_cached_constants() -> None:
         "_full_posterior_key",
         "_max_precision_min",
         "background_weight",
+        "merge_threshold",
+        "n_merged_",
     ):
         del state[key]
     old = IGMN.__new__(IGMN)
@@ -738,3 +743,100 @@ def test_zero_background_weight_is_the_paper_mixture_bit_for_bit() -> None:
     assert _state(a) == _state(b)
     X = a.means_[:, :3] + 0.3
     np.testing.assert_array_equal(a.recall(X, 3), b.recall(X, 3))
+
+
+# ---------------------------------------------------------------------------
+# Component merging (beyond the paper)
+# ---------------------------------------------------------------------------
+def _set_components(m: IGMN, means: np.ndarray, covs: np.ndarray, sp: np.ndarray) -> IGMN:
+    """Give ``m`` these components directly (covariance form in, precision form stored)."""
+    m.means_ = np.array(means, dtype=float)
+    prec = np.linalg.inv(covs)
+    m.precisions_ = 0.5 * (prec + np.swapaxes(prec, 1, 2))  # exactly symmetric, as IGMN keeps them
+    m.log_det_covariances_ = np.linalg.slogdet(covs)[1]
+    m.sp_ = np.array(sp, dtype=float)
+    m.v_ = np.arange(1.0, len(sp) + 1.0) * 10.0
+    return m
+
+
+def _random_spd(rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
+    a = rng.normal(size=(n, dim, dim))
+    return a @ np.swapaxes(a, 1, 2) / dim + 0.5 * np.eye(dim)
+
+
+def _mixture_moments(means: np.ndarray, covs: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of a Gaussian mixture by E[x] and E[x x^T] - E[x] E[x]^T."""
+    w = weights / weights.sum()
+    mean = sum(wk * mk for wk, mk in zip(w, means))
+    second = sum(wk * (ck + np.outer(mk, mk)) for wk, mk, ck in zip(w, means, covs))
+    return mean, second - np.outer(mean, mean)
+
+
+def test_merge_replaces_an_overlapping_pair_by_its_mixture_moments() -> None:
+    rng = np.random.default_rng(7)
+    covs = _random_spd(rng, 3, DIM)
+    means = np.vstack([np.zeros(DIM), 0.1 * rng.normal(size=DIM), np.full(DIM, 50.0)])  # 0 and 1 overlap
+    m = _set_components(IGMN(DIM, 1.0, beta=0.1, merge_threshold=1.0), means, covs, [3.0, 5.0, 2.0])
+    assert m.merge_overlapping() == 1
+    assert m.n_components_ == 2 and m.n_merged_ == 1
+    mean, cov = _mixture_moments(means[:2], covs[:2], np.array([3.0, 5.0]))
+    np.testing.assert_allclose(m.means_[0], mean, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.inv(m.precisions_[0]), cov, rtol=1e-10, atol=1e-12)
+    assert m.log_det_covariances_[0] == pytest.approx(np.linalg.slogdet(cov)[1], rel=1e-12)
+    np.testing.assert_array_equal(m.sp_, [8.0, 2.0])
+    np.testing.assert_array_equal(m.v_, [20.0, 30.0])  # the older age of the pair
+    np.testing.assert_allclose(np.linalg.inv(m.precisions_[1]), covs[2], rtol=1e-12)  # the far one untouched
+    _assert_spd(m.precisions_)
+
+
+def test_merge_needs_each_mean_inside_the_other_boundary() -> None:
+    """A wide component may contain a narrow one's mean without the converse: no merge."""
+    beta, limit = 0.1, chi2.ppf(0.9, 2)
+    covs = np.array([np.eye(2) * 100.0, np.eye(2) * 0.01])
+    means = np.array([[0.0, 0.0], [3.0, 0.0]])
+    d2_in_wide, d2_in_narrow = 9.0 / 100.0, 9.0 / 0.01  # direct Mahalanobis distances
+    assert d2_in_wide < limit < d2_in_narrow
+    m = _set_components(IGMN(2, 1.0, beta=beta, merge_threshold=1.0), means, covs, [1.0, 1.0])
+    assert m.merge_overlapping() == 0 and m.n_components_ == 2
+    m.merge_threshold = 1.01 * d2_in_narrow / limit  # now both distances are inside
+    assert m.merge_overlapping() == 1 and m.n_components_ == 1
+
+
+def test_merge_uses_the_novelty_marginal_and_its_chi2_threshold() -> None:
+    # Means 2.0 apart in dim 0 under unit covariance: d2 = 4 on dims {0} or {0, 1}, 0 on dim {1}.
+    covs, means = np.stack([np.eye(2)] * 2), np.array([[0.0, 0.0], [2.0, 0.0]])
+    for novelty_dims, df in (([0], 1), (None, 2)):
+        scale = 4.0 / chi2.ppf(0.9, df)  # the merge threshold at which d2 = 4 sits on the limit
+        for factor, merges in ((0.99, 0), (1.01, 1)):
+            m = IGMN(2, 1.0, beta=0.1, novelty_dims=novelty_dims, merge_threshold=factor * scale)
+            assert _set_components(m, means, covs, [1.0, 1.0]).merge_overlapping() == merges
+    # On dim 1 alone the means coincide: any threshold merges.
+    m = IGMN(2, 1.0, beta=0.1, novelty_dims=[1], merge_threshold=1e-6)
+    assert _set_components(m, means, covs, [1.0, 1.0]).merge_overlapping() == 1
+
+
+def test_merge_takes_the_closest_pair_first_and_each_component_once() -> None:
+    covs = np.stack([np.eye(1)] * 3)
+    means = np.array([[0.0], [0.3], [0.5]])  # 1-2 closest (0.2), then 0-1 (0.3), then 0-2
+    m = _set_components(IGMN(1, 1.0, beta=0.1, merge_threshold=1.0), means, covs, [1.0, 1.0, 1.0])
+    assert m.merge_overlapping() == 1  # 1 and 2 merge; 0 waits for the next call
+    np.testing.assert_allclose(m.means_[:, 0], [0.0, 0.4])
+    assert m.merge_overlapping() == 1 and m.n_components_ == 1
+    np.testing.assert_allclose(m.means_[0, 0], 0.8 / 3.0)  # (0 * 1 + 0.4 * 2) / 3
+    assert m.merge_overlapping() == 0
+
+
+def test_recall_after_a_merge_uses_the_merged_model() -> None:
+    m = IGMN(DIM, 1.5, beta=0.05, merge_threshold=50.0).partial_fit(_stream(seed=3, n=200))
+    x_in = _stream(seed=4, n=5)[:, :4]
+    before = m.recall(x_in, 4)  # fills the recall cache
+    assert m.merge_overlapping() > 0
+    fresh = pickle.loads(pickle.dumps(m))  # no cache
+    np.testing.assert_array_equal(m.recall(x_in, 4), fresh.recall(x_in, 4))
+    assert not np.allclose(m.recall(x_in, 4), before)
+
+
+def test_no_merge_threshold_never_merges() -> None:
+    X = _stream(seed=5, n=300)
+    m = IGMN(DIM, 1.5, beta=0.05).partial_fit(X)
+    assert m.merge_overlapping() == 0 and m.n_merged_ == 0

@@ -437,6 +437,22 @@ def test_a_frozen_episode_resets_the_restart_count() -> None:
     assert model.n_restarts_ == 1
 
 
+def test_merge_threshold_merges_once_after_every_stack() -> None:
+    # A threshold every pair meets: one merge pass pairs all components, leaving ceil(K / 2).
+    env = make_vec_env(lambda: ChainEnv(length=4), n_envs=1, seed=0)
+    model = QIGMN(env=env, buffer_size=10, seed=0, delta=0.001, igmn_kwargs={"merge_threshold": 1e9})
+    k_after, created = 0, 0
+    for _ in range(3):  # one 4-step episode, so one stack, per call
+        model.learn(4, reset_num_timesteps=False)
+        k_before_merge = k_after + model.igmn.n_created_ - created
+        k_after, created = model.igmn.n_components_, model.igmn.n_created_
+        assert k_before_merge >= 2 and k_after == math.ceil(k_before_merge / 2)
+    assert model.igmn.n_components_ == model.igmn.n_created_ - model.igmn.n_merged_
+    plain = QIGMN(env=make_vec_env(lambda: ChainEnv(length=4), n_envs=1, seed=0), buffer_size=10, seed=0, delta=0.001)
+    plain.learn(12)
+    assert plain.igmn.n_merged_ == 0 and plain.igmn.n_components_ == plain.igmn.n_created_
+
+
 def test_restart_counts_the_episodes_of_every_env_and_keeps_their_stacks() -> None:
     # Two envs whose 4-step episodes end together: 2 episodes end at env steps 4, 8 and 12, counted
     # in one shared count (SB3's num_timesteps counts both envs: 8 per 4 env steps).
