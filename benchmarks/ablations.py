@@ -82,6 +82,15 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
         "background pseudo-component: optimism fading with visits",
         {"igmn_kwargs": {"background_weight": 1.0}},
     ),
+    "merge": (
+        "merge overlapping components after every stack",
+        {"igmn_kwargs": {"merge_threshold": 1.0}},
+    ),
+    # The paper's single-Gaussian case (Q linear in the state per action), with quick restarts.
+    "single-component": (
+        "one component (linear Q), restart after 10 episodes unfrozen",
+        {"max_components": 1, "restart_episodes": 10},
+    ),
 }
 
 
