@@ -27,7 +27,15 @@ import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from episodes_to_solve import ROOT, WINDOW, censored_score, machine_description, parse_seeds, run_one  # noqa: E402
+from episodes_to_solve import (  # noqa: E402
+    ROOT,
+    WINDOW,
+    _fmt_median,
+    censored_score,
+    machine_description,
+    parse_seeds,
+    run_one,
+)
 
 # name -> (what it tests, hyperparameter overrides; igmn_kwargs entries are merged into the config's)
 VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -179,7 +187,7 @@ def write_report(
             last = np.mean([np.mean(r["returns"][-WINDOW:]) for r in v])
             lo, hi = s["iqm_ci"]
             lines.append(
-                f"| {name} | {what} | {s['solved']}/{s['n']} | {mark}{s['median']:.0f} | {mark}{s['iqm']:.1f} "
+                f"| {name} | {what} | {s['solved']}/{s['n']} | {mark}{_fmt_median(s['median'])} | {mark}{s['iqm']:.1f} "
                 f"[{lo:.1f}, {hi:.1f}] | {first:.1f} | {last:.1f} | {s['steps_per_second']:,.0f} |"
             )
         lines.append("")

@@ -247,7 +247,7 @@ def test_target_table_marks_each_target_from_the_runs() -> None:
         "ppo": _runs("ppo", "Acrobot-v1", [300] * 10),
     }
     row = _target_lines({"Acrobot-v1": short})[-1]
-    assert row.startswith("| Acrobot-v1 | >6 (target <= 10): not met | 8/10 (target >= 9): not met")
+    assert row.startswith("| Acrobot-v1 | >5.5 (target <= 10): not met | 8/10 (target >= 9): not met")  # not rounded
     assert "ppo: <54.5x" in row  # median 5.5 (two runs censored at 301)
     assert row.endswith("| - |")  # no steps/s target off CartPole-v1
     assert _target_lines({"Acrobot-v1": {"ppo": short["ppo"]}}) == []  # no Q-IGMN row: no table

@@ -37,6 +37,12 @@
 # 395-414, 415-434 and 435-454, median episodes 108.5, 137.5 and 96.5, against 12/20, 12/20 and 13/20,
 # medians 159, 157 and 128.5 (pooled 43/60 against 37/60). After 50 episodes: 15/20 and 10/20 on the
 # first two sets. A fourth set afterwards (seeds 455-474): 12/20, median 168.5, against 11/20, median 135.
+# Ninth sweep (CartPole-v0 only, fresh tuning seeds 535-614, 300 episodes): a single component
+# (max_components: 1, so each action's Q is linear in the state, the paper's one-Gaussian case) with a
+# restart after 5 episodes in a row unfrozen: 20/20, 20/20, 17/20 and 17/20 solved on seeds 535-554,
+# 555-574, 575-594 and 595-614, against 17/20, 17/20, 16/20 and 14/20 (pooled 74/80, median 50.5,
+# against 64/80, median 62.5); after 10 episodes 17/20 on 535-554, after 3 19/20 and 18/20 on 555-594.
+# On CartPole-v1 the same idea solved 34/60 against the config's 38/60 (seeds 535-594): not adopted there.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -81,6 +87,8 @@ CartPole-v0:
   freeze_threshold: 195.0
   freeze_window: 3
   unfreeze_threshold: 170.0  # see the fourth sweep above
+  max_components: 1  # see the ninth sweep above
+  restart_episodes: 5  # see the ninth sweep above
   replay_order: random
   igmn_kwargs:
     missing_covariance: keep
