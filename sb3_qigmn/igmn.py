@@ -1440,10 +1440,10 @@ class IGMN:
         """
         if self.merge_threshold is None or self.n_components_ < 2:
             return 0
-        pairs = self._overlapping_pairs()
+        covs = np.linalg.inv(self.precisions_)  # (K, D, D)
+        pairs = self._overlapping_pairs(covs)
         if not pairs:
             return 0
-        covs = np.linalg.inv(self.precisions_)  # (K, D, D)
         means, sp, v = self.means_.copy(), self.sp_.copy(), self.v_.copy()
         removed = np.zeros(self.n_components_, dtype=bool)
         for a, b in pairs:
@@ -1463,12 +1463,15 @@ class IGMN:
         self.n_merged_ += n_merged
         return n_merged
 
-    def _overlapping_pairs(self) -> list[tuple[int, int]]:
-        """Disjoint pairs ``(a, b)``, ``a < b``, closer than the merge threshold, closest first."""
+    def _overlapping_pairs(self, covs: np.ndarray) -> list[tuple[int, int]]:
+        """Disjoint pairs ``(a, b)``, ``a < b``, closer than the merge threshold, closest first.
+
+        ``covs`` of shape (K, D, D) are the components' covariances.
+        """
         nov = self._full_novelty_keep
         df = int(nov.sum())
         # The novelty-dims marginal of each component: its covariance block, inverted.
-        cov_nov = np.linalg.inv(self.precisions_)[:, nov][:, :, nov]  # (K, d, d)
+        cov_nov = covs[:, nov][:, :, nov]  # (K, d, d)
         prec_nov = np.linalg.inv(cov_nov)
         mu = self.means_[:, nov]
         diff = mu[None, :, :] - mu[:, None, :]  # diff[j, k] = mu_k - mu_j, (K, K, d)

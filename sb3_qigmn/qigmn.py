@@ -146,9 +146,9 @@ class QIGMN(OffPolicyAlgorithm):
         a new draw every step.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, ``merge_threshold`` (applied after every stack), and
-        ``missing_covariance`` / ``covariance_rate``, which
-        default here to ``"impute"`` / ``"min"``: see docs/design.md). Keys that QIGMN derives
-        from its own arguments (``max_components``, ``mean_ini``, ``sigma_ini``, ...) raise a ValueError.
+        ``missing_covariance`` / ``covariance_rate``, which default here to ``"impute"`` /
+        ``"min"``: see docs/design.md). Keys that QIGMN derives from its own arguments
+        (``max_components``, ``mean_ini``, ``sigma_ini``, ...) raise a ValueError.
     :param stats_window_size: window of the rollout/* logging means.
     :param tensorboard_log: the log location for tensorboard (if None, no logging).
     :param policy_kwargs: extra arguments for the policy (it takes none of its own).
@@ -333,7 +333,8 @@ class QIGMN(OffPolicyAlgorithm):
                 hint = _IGMN_KWARGS_SET_BY_QIGMN[key]
                 raise ValueError(f"igmn_kwargs key {key!r} is set by QIGMN itself: {hint}")
             if key not in accepted:
-                raise ValueError(f"igmn_kwargs key {key!r} is not an IGMN argument; IGMN takes {sorted(accepted)}")
+                allowed = sorted(accepted - _IGMN_KWARGS_SET_BY_QIGMN.keys())
+                raise ValueError(f"igmn_kwargs key {key!r} is not an IGMN argument; igmn_kwargs takes {allowed}")
 
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
