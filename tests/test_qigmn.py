@@ -538,6 +538,25 @@ def test_bad_hyperparameters(kwargs: dict, match: str) -> None:
         QIGMN("CartPole-v1", **kwargs)
 
 
+def test_every_igmn_argument_qigmn_sets_is_refused_in_igmn_kwargs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The refusal table must follow _build_estimator: an argument it sets, passed again, is a TypeError."""
+    import inspect
+
+    import sb3_qigmn.qigmn as qigmn_module
+
+    captured: dict[str, Any] = {}
+
+    def recording_igmn(*args: Any, **kwargs: Any) -> IGMN:
+        names = list(inspect.signature(IGMN.__init__).parameters)[1:]
+        captured.update(dict(zip(names, args)), **kwargs)
+        return IGMN(*args, **kwargs)
+
+    monkeypatch.setattr(qigmn_module, "IGMN", recording_igmn)
+    QIGMN("CartPole-v1")
+    defaults_overridable = {"missing_covariance", "covariance_rate"}  # QIGMN's defaults, igmn_kwargs may change
+    assert set(captured) - defaults_overridable == set(qigmn_module._IGMN_KWARGS_SET_BY_QIGMN)
+
+
 @pytest.mark.parametrize(("bad", "match"), [("obs", "non-finite observation"), ("reward", "non-finite reward")])
 def test_non_finite_step_raises_and_model_stays_usable(tmp_path: Path, bad: str, match: str) -> None:
     env = DummyVecEnv([lambda: ChainEnv(length=4, bad_at=7, bad=bad)])
