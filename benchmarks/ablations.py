@@ -30,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from episodes_to_solve import (  # noqa: E402
     ROOT,
     WINDOW,
-    _fmt_median,
     censored_score,
+    format_median,
     machine_description,
     parse_seeds,
     run_one,
@@ -187,7 +187,8 @@ def write_report(
             last = np.mean([np.mean(r["returns"][-WINDOW:]) for r in v])
             lo, hi = s["iqm_ci"]
             lines.append(
-                f"| {name} | {what} | {s['solved']}/{s['n']} | {mark}{_fmt_median(s['median'])} | {mark}{s['iqm']:.1f} "
+                f"| {name} | {what} | {s['solved']}/{s['n']} | {mark}{format_median(s['median'])} "
+                f"| {mark}{s['iqm']:.1f} "
                 f"[{lo:.1f}, {hi:.1f}] | {first:.1f} | {last:.1f} | {s['steps_per_second']:,.0f} |"
             )
         lines.append("")

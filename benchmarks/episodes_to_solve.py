@@ -322,7 +322,7 @@ def target_lines(
         q = summaries[env_id, "qigmn"]
         median_ok = q["all_solved"] and q["median"] <= median_target
         cells = [
-            f"{'' if q['all_solved'] else '>'}{_fmt_median(q['median'])} (target <= {median_target:g}): "
+            f"{'' if q['all_solved'] else '>'}{format_median(q['median'])} (target <= {median_target:g}): "
             + _verdict(median_ok)
         ]
         if fraction_target is not None:
@@ -363,7 +363,7 @@ def _fmt(x: float | None, digits: int = 0) -> str:
     return "-" if x is None else f"{x:,.{digits}f}"
 
 
-def _fmt_median(x: float) -> str:
+def format_median(x: float) -> str:
     """A median of episodes: whole, or .5 when it falls between two seeds (``:.0f`` would round 52.5 to 52)."""
     return f"{x:.0f}" if float(x).is_integer() else f"{x:.1f}"
 
@@ -408,7 +408,7 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
             lo, hi = s["iqm_ci"]
             lines.append(
                 f"| {env_id} ({group[0]['threshold']:g}) | {algo} | {s['solved']}/{s['n']} "
-                f"| {mark}{_fmt_median(s['median'])} "
+                f"| {mark}{format_median(s['median'])} "
                 f"| {mark}{s['iqm']:.1f} [{lo:.1f}, {hi:.1f}] | {_fmt(s['median_steps'])} "
                 f"| {_fmt(s['median_seconds'], 1)} | {s['steps_per_second']:,.0f} |"
             )

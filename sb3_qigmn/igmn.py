@@ -1450,7 +1450,7 @@ class IGMN:
             means[a], covs[a], sp[a] = _moment_match(means[[a, b]], covs[[a, b]], sp[[a, b]])
             v[a] = max(v[a], v[b])
             removed[b] = True
-        merged = np.array(sorted({a for a, _ in pairs}))
+        merged = np.array([a for a, _ in pairs])  # disjoint pairs: each index once
         precisions = self.precisions_.copy()  # replaced, never written into: the recall cache relies on it
         log_dets = self.log_det_covariances_.copy()
         precisions[merged] = np.linalg.inv(covs[merged])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import inspect
 import math
 from pathlib import Path
 from typing import Any
@@ -540,8 +541,6 @@ def test_bad_hyperparameters(kwargs: dict, match: str) -> None:
 
 def test_every_igmn_argument_qigmn_sets_is_refused_in_igmn_kwargs(monkeypatch: pytest.MonkeyPatch) -> None:
     """The refusal table must follow _build_estimator: an argument it sets, passed again, is a TypeError."""
-    import inspect
-
     import sb3_qigmn.qigmn as qigmn_module
 
     captured: dict[str, Any] = {}
