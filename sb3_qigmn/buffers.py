@@ -93,10 +93,14 @@ class LIFOReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
     ) -> None:
         """Push one transition per env onto that env's stack."""
-        if np.any(self.env_pos >= self.buffer_size):
-            full = np.flatnonzero(self.env_pos >= self.buffer_size).tolist()
+        # Called once per env step: plain-int bookkeeping, since numpy reductions on an (n_envs,)
+        # array cost microseconds each, more than the copies themselves.
+        positions = self.env_pos.tolist()
+        if max(positions) >= self.buffer_size:
+            full = [i for i, p in enumerate(positions) if p >= self.buffer_size]
             raise RuntimeError(f"stack of env(s) {full} is full: pop() it before pushing more transitions")
-        rows, cols = self.env_pos, self._env_index
+        # One env (the common case): a basic-index view instead of a fancy-index scatter.
+        rows, cols = (positions[0], slice(0, 1)) if self.n_envs == 1 else (self.env_pos, self._env_index)
         self.observations[rows, cols] = np.asarray(obs).reshape((self.n_envs, *self.obs_shape))
         self.next_observations[rows, cols] = np.asarray(next_obs).reshape((self.n_envs, *self.obs_shape))
         self.actions[rows, cols] = np.asarray(action).reshape((self.n_envs, self.action_dim))
@@ -104,14 +108,18 @@ class LIFOReplayBuffer(ReplayBuffer):
         self.dones[rows, cols] = done
         self.timeouts[rows, cols] = [info.get("TimeLimit.truncated", False) for info in infos]
         self.env_pos += 1
-        self.pos = int(self.env_pos.max())
-        self.full = bool(np.all(self.env_pos == self.buffer_size))
+        self.pos = max(positions) + 1
+        self.full = min(positions) + 1 == self.buffer_size
 
     def ready_envs(self) -> np.ndarray:
         """Indices of the envs whose stack is full or whose last transition ended an episode."""
-        last = np.maximum(self.env_pos - 1, 0)
-        ended = self.dones[last, self._env_index] > 0
-        return np.flatnonzero((self.env_pos > 0) & ((self.env_pos >= self.buffer_size) | ended))
+        # Called once per env step, like add(): a Python loop over n_envs beats numpy's per-call cost.
+        ready = [
+            i
+            for i, p in enumerate(self.env_pos.tolist())
+            if p > 0 and (p >= self.buffer_size or self.dones[p - 1, i] > 0)
+        ]
+        return np.array(ready, dtype=np.int64)
 
     def pop(self, env_idx: int) -> StackContents:
         """Return env ``env_idx``'s transitions once, in ``order``, and empty its stack."""

@@ -129,7 +129,13 @@ _MIN_POSTERIOR = 1e-16
 # Lower bound on lambda_min of the unit-diagonal precision above which no Cholesky check is needed
 # (five orders of magnitude above dim * eps for any dim this estimator is used at).
 _LOG_PD_CERTIFICATE = float(np.log(1e-10))
-_SUM = np.add.reduce  # ndarray.sum without its Python wrapper: these sums run on every learn call
+# The ufunc reductions behind ndarray.sum / max / min / any without their Python wrappers (the same
+# reduction, bit for bit): these run on every learn and recall call, on arrays of a few dozen entries,
+# where the wrapper costs more than the arithmetic.
+_SUM = np.add.reduce
+_MAX = np.maximum.reduce
+_MIN = np.minimum.reduce
+_ANY = np.logical_or.reduce
 _ONE = np.ones(1)  # the posterior of a single component; read-only
 _ONE.flags.writeable = False
 
@@ -188,7 +194,10 @@ def _inv_and_log_det(mats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if m == 2:
         a, b, d = mats[:, 0, 0], mats[:, 0, 1], mats[:, 1, 1]
         det = a * d - b * b
-        inv = np.stack([d, -b, -b, a], axis=1).reshape(-1, 2, 2) / det[:, None, None]
+        # Filled in place: np.stack costs several times the arithmetic at this size.
+        inv = np.empty_like(mats)
+        inv[:, 0, 0], inv[:, 0, 1], inv[:, 1, 0], inv[:, 1, 1] = d, -b, -b, a
+        inv /= det[:, None, None]
         return inv, np.log(det)
     return np.linalg.inv(mats), np.linalg.slogdet(mats)[1]
 
@@ -252,7 +261,7 @@ def _marginal_mahalanobis(
     lam_dd_inv, lam_dd_log_det = _inv_and_log_det(precisions[:, drop][:, :, drop])
     y = lam_e[:, drop]  # Lam_mo e_o
     z = _matvec(lam_dd_inv, y)  # -e_m
-    d2 = (e * lam_e).sum(1) - (y * z).sum(1)
+    d2 = _SUM(e * lam_e, 1) - _SUM(y * z, 1)
     log_det_marginal = log_det + lam_dd_log_det
     imputed = e.copy()
     imputed[:, drop] = -z
@@ -277,8 +286,8 @@ def _log_posteriors(d2: np.ndarray, log_det: np.ndarray, n_dims: int, sp: np.nda
     """
     # The prior sp_j / sum(sp) only shifts by a constant that cancels.
     log_joint = -0.5 * (d2 + log_det + n_dims * _LOG_2PI) + np.log(sp)
-    log_joint = log_joint - np.max(log_joint, axis=-1, keepdims=True)
-    return log_joint - np.log(np.sum(np.exp(log_joint), axis=-1, keepdims=True))
+    log_joint = log_joint - _MAX(log_joint, -1, keepdims=True)
+    return log_joint - np.log(_SUM(np.exp(log_joint), -1, keepdims=True))
 
 
 def _update_precisions_uniform(
@@ -326,7 +335,7 @@ def _update_precisions_uniform(
         r = w2 * d2s / one_q
         r_max = 1.0 - min_shrink
         clipped = None  # nothing to count unless the scalar test below fires
-        if r.max() > r_max:  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
+        if _MAX(r) > r_max:  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
             clipped = r > r_max
             w2 = w2 * np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)
             r = np.minimum(r, r_max)
@@ -390,24 +399,26 @@ def _update_precisions(
     """
     keep = 1.0 - decay
     s = np.sqrt(keep)
-    log_det = log_det + np.log(keep).sum(1)  # log|S C S| = log|C| + sum log(1 - decay)
+    log_det = log_det + _SUM(np.log(keep), 1)  # log|S C S| = log|C| + sum log(1 - decay)
     if covariance_update == "exact":
         a_t = np.sqrt(rate * (1.0 - rate)) * diff / s
         u = _matvec(precisions, a_t)
-        q = (a_t * u).sum(1)
+        q = _SUM(a_t * u, 1)
         core = precisions - (u[:, :, None] * u[:, None, :]) / (1.0 + q)[:, None, None]
         return core / (s[:, :, None] * s[:, None, :]), log_det + np.log1p(q), np.zeros(len(q), dtype=bool)
     a_t = np.sqrt(rate) * (1.0 - rate) * diff / s  # S^-1 sqrt(w) e*  (eq. 10)
     b_t = rate * diff / s  # S^-1 dmu  (eq. 8)
-    uv = np.matmul(precisions, np.stack([a_t, b_t], axis=2))  # (K, D, 2)
+    ab = np.empty((*a_t.shape, 2))  # [a~, b~] as columns, filled in place (np.stack costs more here)
+    ab[:, :, 0], ab[:, :, 1] = a_t, b_t
+    uv = np.matmul(precisions, ab)  # (K, D, 2)
     u, v = uv[:, :, 0], uv[:, :, 1]
-    q = (a_t * u).sum(1)
-    ub = (b_t * u).sum(1)
+    q = _SUM(a_t * u, 1)
+    ub = _SUM(b_t * u, 1)
     z = v - u * (ub / (1.0 + q))[:, None]
-    r = (b_t * v).sum(1) - ub * ub / (1.0 + q)
+    r = _SUM(b_t * v, 1) - ub * ub / (1.0 + q)
     r_max = 1.0 - min_shrink
     clipped = r > r_max
-    if clipped.any():
+    if _ANY(clipped):
         # PD rule: shorten b so the downdate factor 1 - r equals min_shrink.
         z = z * np.sqrt(r_max / np.where(clipped, r, r_max)).clip(max=1.0)[:, None]
         r = np.minimum(r, r_max)
@@ -482,7 +493,7 @@ def _apply_variance_floor(
     """
     diag = precisions.diagonal(0, 1, 2)
     # One reduction decides the common case: nothing exceeds the smallest bound.
-    if diag.max() <= min_bound or not (diag > max_precision).any():
+    if _MAX(diag, None) <= min_bound or not _ANY(diag > max_precision, None):
         return precisions, log_det, diag
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
     # PD-preserving and exact; log|C| grows by -2 sum log d_i.
@@ -657,7 +668,7 @@ def _conditional(
     """
     mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
     diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
-    d2 = np.maximum((np.matmul(diff, prec_i) * diff).sum(2), 0.0)  # (K, n)
+    d2 = np.maximum(_SUM(np.matmul(diff, prec_i) * diff, 2), 0.0)  # (K, n)
     x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
     post_bg = None
     if background is not None:
@@ -671,7 +682,7 @@ def _conditional(
         post = np.ones((1, len(x_in)))
     else:
         post = np.exp(_log_posteriors(d2.T, log_det_i[None], mu_i.shape[1], sp[None])).T  # (K, n)
-    mean = (post[:, :, None] * x_t).sum(0)
+    mean = _SUM(post[:, :, None] * x_t, 0)
     if post_bg is not None:
         mean += post_bg[:, None] * background.mean
     if not return_cov:
@@ -712,7 +723,7 @@ def _marginal_from_terms(
     """
     mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
     diff_i = x[:n_in] - mu_i  # (K, I)
-    d2_in = np.maximum((_matvec(prec_i, diff_i) * diff_i).sum(1), 0.0)
+    d2_in = np.maximum(_SUM(_matvec(prec_i, diff_i) * diff_i, 1), 0.0)
     seen = ~missing[n_in:]  # observed targets
     n_seen = int(seen.sum())
     if n_seen == 0:
@@ -722,7 +733,7 @@ def _marginal_from_terms(
         var = cond_cov[:, int(np.argmax(seen)), int(np.argmax(seen))]
         return d2_in + resid[:, 0] * resid[:, 0] / var, log_det_i + np.log(var), d2_in
     sub_inv, sub_log_det = _inv_and_log_det(cond_cov[:, seen][:, :, seen])
-    d2 = d2_in + np.maximum((_matvec(sub_inv, resid) * resid).sum(1), 0.0)
+    d2 = d2_in + np.maximum(_SUM(_matvec(sub_inv, resid) * resid, 1), 0.0)
     return d2, log_det_i + sub_log_det, d2_in
 
 
@@ -1085,7 +1096,7 @@ class IGMN:
         if self.n_components_ == 0:
             self._create(x, missing if missing.any() else None)
             return
-        has_missing = missing is not self._no_missing and bool(missing.any())
+        has_missing = missing is not self._no_missing and bool(_ANY(missing))
         observed = ~missing if has_missing else self._all_dims
         if has_missing:
             diff = np.where(observed, x, 0.0) - self.means_
@@ -1152,7 +1163,7 @@ class IGMN:
         if n < self.dim and n > 0 and not keep[n:].any():  # keep is the prefix [:n]
             mu_i, _, prec_i, log_det_i, _, _ = self._recall_terms(n)
             diff_i = x[:n] - mu_i
-            result = (np.maximum((_matvec(prec_i, diff_i) * diff_i).sum(1), 0.0), log_det_i)
+            result = (np.maximum(_SUM(_matvec(prec_i, diff_i) * diff_i, 1), 0.0), log_det_i)
         else:
             n_in = self._prefix_split(missing) if missing.any() else None
             if n_in is not None and np.array_equal(keep, ~missing):
@@ -1179,7 +1190,7 @@ class IGMN:
         """Algorithm 1's test: no component closer than ``chi2_{df, 1-beta}``, and room to create."""
         if df == 0 or (self.max_components is not None and self.n_components_ >= self.max_components):
             return False
-        return bool(np.all(d2 >= _novelty_threshold(float(self.beta), df)))
+        return bool(_MIN(d2) >= _novelty_threshold(float(self.beta), df))
 
     def _posteriors(self, d2: np.ndarray, log_det: np.ndarray, n_dims: int) -> np.ndarray:
         """``p(j|x)`` (eq. 3) of shape (K,); exactly 1 for a single component."""
@@ -1189,7 +1200,8 @@ class IGMN:
 
     def _rates(self, post: np.ndarray, sp: np.ndarray) -> np.ndarray:
         """Per-dimension learning rates of shape (K, D): ``p/sp`` (eq. 7), ``p * alpha`` on ``alpha_dims``."""
-        rate = np.repeat((post / sp)[:, None], self.dim, axis=1)
+        rate = np.empty((len(post), self.dim))
+        rate[:] = (post / sp)[:, None]
         if self._alpha_mask is not None:
             rate[:, self._alpha_mask] = (post * self.alpha)[:, None]  # paper's separate rate for Q
         return rate
@@ -1223,7 +1235,7 @@ class IGMN:
         """
         sp = self.sp_ + post  # eq. 5
         # One reduction for the common case of every component active (NaN-safe: min() NaN fails the test).
-        idx = None if post.min() > _MIN_POSTERIOR else np.flatnonzero(post > _MIN_POSTERIOR)
+        idx = None if _MIN(post) > _MIN_POSTERIOR else np.flatnonzero(post > _MIN_POSTERIOR)
         if idx is None:
             changes = self._component_update(
                 self.precisions_, self.log_det_covariances_, diff, post, sp, missing, lam_diff, d2
@@ -1341,7 +1353,7 @@ class IGMN:
         if self.check_pd and all_finite:
             bound = _log_pd_bound(diag, log_det)
             # One reduction for the common case; min() is NaN (so the test fails) if any bound is NaN.
-            if not bound.min() >= _LOG_PD_CERTIFICATE:
+            if not _MIN(bound) >= _LOG_PD_CERTIFICATE:
                 sub = np.flatnonzero(~(bound >= _LOG_PD_CERTIFICATE))
                 fixed, fixed_log_det, repaired = _repair_indefinite(prec[sub], log_det[sub])
                 if repaired.any():

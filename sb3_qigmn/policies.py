@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -88,7 +89,9 @@ class IGMNPolicy(BasePolicy):
         if self.igmn is None:
             raise RuntimeError("IGMNPolicy has no estimator attached: use it through QIGMN")
         states = np.asarray(states, dtype=np.float64)
-        if not np.isfinite(states).all():
+        # A finite sum proves every entry finite in one scalar test (called once per env step); the
+        # exact test runs only when it fails.
+        if not math.isfinite(float(np.add.reduce(states, None))) and not np.isfinite(states).all():
             bad = np.flatnonzero(~np.isfinite(states).all(axis=1)).tolist()
             raise ValueError(f"observation rows {bad} contain NaN or inf")
         if states.ndim != 2 or states.shape[1] != self.state_dim:
@@ -118,7 +121,7 @@ class IGMNPolicy(BasePolicy):
             raise TypeError("IGMNPolicy takes array observations, not dicts (see FlattenObservation)")
         obs = np.asarray(observation)
         vectorized = is_vectorized_observation(obs, self.observation_space)
-        actions = np.argmax(self.q_values(obs.reshape(-1, self.state_dim)), axis=1)
+        actions = self.q_values(obs.reshape(-1, self.state_dim)).argmax(axis=1)
         return (actions if vectorized else actions[0]), state
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:

@@ -472,6 +472,19 @@ class QIGMN(OffPolicyAlgorithm):
         infos: list[dict[str, Any]],
     ) -> None:
         """Refuse non-finite data before it reaches the stack, naming the step and env."""
+        # One scalar test per step for the common case: no episode ended (so no terminal observation
+        # to check) and a finite sum (finite only if every term is; an overflowing sum of finite values
+        # falls through to the exact per-env test, which then passes).
+        if dones.any() or not math.isfinite(float(np.add.reduce(new_obs, None)) + float(np.add.reduce(reward, None))):
+            self._check_finite_transition(new_obs, reward, dones, infos)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if self._held_steps is not None and self._held_steps.shape == dones.shape:
+            self._held_steps[dones.astype(bool)] = 0  # a held action ends with its episode
+
+    def _check_finite_transition(
+        self, new_obs: np.ndarray, reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
+        """Raise a ValueError naming the env whose next (or terminal) observation or reward is not finite."""
         for i in range(len(dones)):
             obs_i = infos[i].get("terminal_observation") if dones[i] else None
             obs_i = new_obs[i] if obs_i is None else obs_i
@@ -482,9 +495,6 @@ class QIGMN(OffPolicyAlgorithm):
                     f"observation={np.asarray(obs_i).tolist()}, reward={float(reward[i])}. The transition was "
                     "not stored; the model is unchanged (wrap the env in VecCheckNan to find the cause)."
                 )
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        if self._held_steps is not None and self._held_steps.shape == dones.shape:
-            self._held_steps[dones.astype(bool)] = 0  # a held action ends with its episode
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
         """Keep the training returns of the freeze rule (paper: early stopping at a reward threshold)."""
@@ -495,7 +505,8 @@ class QIGMN(OffPolicyAlgorithm):
             if episode is not None:
                 self._train_returns.append(float(episode["r"]))
                 n_ended += 1
-        self._update_freeze()
+        if n_ended:  # the rule reads only the returns, which change only when an episode ends
+            self._update_freeze()
         self._count_for_restart(n_ended)
 
     def _update_freeze(self) -> None:
