@@ -157,6 +157,17 @@ def _novelty_threshold(beta: float, df: int) -> float:
     return float(chi2.ppf(1.0 - beta, df))
 
 
+@lru_cache(maxsize=256)
+def _prefix_length(keep_key: bytes) -> int:
+    """``n`` when the boolean mask whose ``tobytes()`` is ``keep_key`` is the proper prefix ``[:n]``, else 0.
+
+    Cached per mask: learn asks this twice per row, for one of a handful of masks.
+    """
+    keep = np.frombuffer(keep_key, dtype=bool)
+    n = int(np.argmin(keep)) if not keep.all() else len(keep)
+    return n if 0 < n < len(keep) and not keep[n:].any() else 0
+
+
 def _matvec(mats: np.ndarray, vecs: np.ndarray) -> np.ndarray:
     """Batched matrix-vector product.
 
@@ -987,6 +998,7 @@ class IGMN:
         self._full_posterior_n = int(self._full_posterior_keep.sum())
         self._full_novelty_key = self._full_novelty_keep.tobytes()
         self._full_posterior_key = self._full_posterior_keep.tobytes()
+        self._masks_cache: dict[bytes, tuple[np.ndarray, int, np.ndarray, int]] = {}  # see _pattern_masks
 
     @staticmethod
     def _check_beta(beta: float) -> None:
@@ -1116,12 +1128,7 @@ class IGMN:
         known = {key: (d2_obs, log_det_obs)} if d2_obs is not None else {}
 
         if has_missing:
-            nov_keep = observed if self._novelty_mask is None else self._novelty_mask & observed
-            df = int(nov_keep.sum())
-            post_keep = observed if self._posterior_mask is None else self._posterior_mask & observed
-            if not post_keep.any():
-                post_keep = observed
-            n_post = int(post_keep.sum())
+            nov_keep, df, post_keep, n_post = self._pattern_masks(key, observed)
         else:
             nov_keep, df = self._full_novelty_keep, self._full_novelty_df
             post_keep, n_post = self._full_posterior_keep, self._full_posterior_n
@@ -1135,6 +1142,25 @@ class IGMN:
         post = self._posteriors(d2_p, log_det_p, n_post)
         self._update(diff, post, missing if has_missing else None, lam_diff, d2_obs if lam_diff is not None else None)
         self._prune()
+
+    def _pattern_masks(self, key: bytes, observed: np.ndarray) -> tuple[np.ndarray, int, np.ndarray, int]:
+        """Novelty and posterior masks of a row with observed dims ``observed`` (``key`` its bytes), cached.
+
+        Returns ``(nov_keep, df, post_keep, n_post)``: the observed novelty dims and their count, the
+        observed posterior dims (all observed dims when none is) and their count.  Q-learning rows
+        have one missing pattern per action, so the cache stays that small.
+        """
+        masks = self._masks_cache.get(key)
+        if masks is None:
+            observed = observed.copy()
+            observed.flags.writeable = False
+            nov_keep = observed if self._novelty_mask is None else self._novelty_mask & observed
+            post_keep = observed if self._posterior_mask is None else self._posterior_mask & observed
+            if not post_keep.any():
+                post_keep = observed
+            masks = (nov_keep, int(nov_keep.sum()), post_keep, int(post_keep.sum()))
+            self._masks_cache[key] = masks
+        return masks
 
     def _distance(
         self,
@@ -1159,8 +1185,8 @@ class IGMN:
             key = keep.tobytes()
         if key in known:
             return known[key]
-        n = int(np.argmin(keep)) if not keep.all() else self.dim
-        if n < self.dim and n > 0 and not keep[n:].any():  # keep is the prefix [:n]
+        n = _prefix_length(key)
+        if n:  # keep is the prefix [:n]
             mu_i, _, prec_i, log_det_i, _, _ = self._recall_terms(n)
             diff_i = x[:n] - mu_i
             result = (np.maximum(_SUM(_matvec(prec_i, diff_i) * diff_i, 1), 0.0), log_det_i)
@@ -1650,7 +1676,7 @@ class IGMN:
         state.setdefault("merge_threshold", None)
         state.setdefault("n_merged_", 0)
         self.__dict__.update(state)
-        derived = {"_checked_rates", "_no_missing", "_max_precision_min", "_full_posterior_key"}
+        derived = {"_checked_rates", "_no_missing", "_max_precision_min", "_full_posterior_key", "_masks_cache"}
         if not derived <= state.keys():  # an earlier version's pickle: derive them
             self._check_parameters()
 
