@@ -1563,7 +1563,9 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            background = self._background(slice(None, n_in), slice(n_in, None))
+            background = (
+                None if self.background_weight == 0.0 else self._background(slice(None, n_in), slice(n_in, None))
+            )
             mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov, background)
         if single:
             mean = mean[0]
@@ -1658,17 +1660,23 @@ class IGMN:
         holding references and comparing identities is an exact staleness test.
         The fitted attributes are therefore read-only to users.
         """
-        key = (n_in, self.means_, self.precisions_, self.log_det_covariances_)
         cached = self._recall_cache
-        if cached is not None and cached[0] == n_in and all(a is b for a, b in zip(cached[1:4], key[1:])):
+        if (
+            cached is not None
+            and cached[0] == n_in
+            and cached[1] is self.means_
+            and cached[2] is self.precisions_
+            and cached[3] is self.log_det_covariances_
+        ):
             return cached[4]
         terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, n_in)
-        self._recall_cache = (*key, terms)
+        self._recall_cache = (n_in, self.means_, self.precisions_, self.log_det_covariances_, terms)
         return terms
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_recall_cache"] = None  # derived data; keeps pickles small and comparable
+        state["_masks_cache"] = {}
         return state
 
     def __setstate__(self, state: dict) -> None:
