@@ -979,6 +979,11 @@ class IGMN:
             raise ValueError("posterior_dims must name at least one dimension")
         alpha_mask = _as_index_mask(self.alpha_dims, dim, "alpha_dims")
         self._alpha_mask = alpha_mask if alpha_mask is not None and alpha_mask.any() else None
+        # The same dims as a slice when they are contiguous (QIGMN's Q block): a basic-index write per
+        # update instead of a boolean-mask scatter.
+        alpha_idx = np.flatnonzero(alpha_mask) if self._alpha_mask is not None else np.empty(0, dtype=int)
+        contiguous = alpha_idx.size > 0 and alpha_idx[-1] - alpha_idx[0] + 1 == alpha_idx.size
+        self._alpha_index = slice(int(alpha_idx[0]), int(alpha_idx[-1]) + 1) if contiguous else self._alpha_mask
         self._sigma2 = np.array(sigma, dtype=float) ** 2
         self._mean_ini = np.array(mean_ini, dtype=float)
         self._max_precision = 1.0 / (self.variance_floor * self._sigma2)
@@ -1188,7 +1193,7 @@ class IGMN:
         n = _prefix_length(key)
         if n:  # keep is the prefix [:n]
             mu_i, _, prec_i, log_det_i, _, _ = self._recall_terms(n)
-            diff_i = x[:n] - mu_i
+            diff_i = diff[:, :n]  # = x[:n] - mu_i: the prefix dims are observed, so diff holds exactly that
             result = (np.maximum(_SUM(_matvec(prec_i, diff_i) * diff_i, 1), 0.0), log_det_i)
         else:
             n_in = self._prefix_split(missing) if missing.any() else None
@@ -1229,7 +1234,7 @@ class IGMN:
         rate = np.empty((len(post), self.dim))
         rate[:] = (post / sp)[:, None]
         if self._alpha_mask is not None:
-            rate[:, self._alpha_mask] = (post * self.alpha)[:, None]  # paper's separate rate for Q
+            rate[:, self._alpha_index] = (post * self.alpha)[:, None]  # paper's separate rate for Q
         return rate
 
     def _update(
@@ -1314,7 +1319,7 @@ class IGMN:
             if self._alpha_mask is None:
                 w_cov = rate[:, 0]
             else:
-                w_cov = rate.max(axis=1) if self.covariance_rate == "max" else rate.min(axis=1)
+                w_cov = _MAX(rate, 1) if self.covariance_rate == "max" else _MIN(rate, 1)
         if common and lam_diff is not None and d2 is not None:
             prec, new_log_det, clipped = _update_precisions_uniform(
                 precisions, log_det, lam_diff, d2, w_cov, self.covariance_update, self.min_shrink
@@ -1329,7 +1334,11 @@ class IGMN:
                 blocked, new_log_det = _add_conditional_block(scaled, new_log_det, missing, lam_mm, coef)
                 prec = prec - (scaled - blocked)
         else:
-            cov_rate = np.repeat(w_cov[:, None], self.dim, axis=1) if common else rate
+            if common:
+                cov_rate = np.empty((len(w_cov), self.dim))
+                cov_rate[:] = w_cov[:, None]
+            else:
+                cov_rate = rate
             decay = cov_rate
             if missing is not None and self.missing_covariance == "keep":
                 decay = cov_rate.copy()
@@ -1398,7 +1407,9 @@ class IGMN:
         fresh = (
             idx is not None
             and cache is not None
-            and all(a is b for a, b in zip(cache[1:4], (self.means_, self.precisions_, self.log_det_covariances_)))
+            and cache[1] is self.means_
+            and cache[2] is self.precisions_
+            and cache[3] is self.log_det_covariances_
         )
         if idx is None:
             means = self.means_ + delta_mu  # eqs. 8, 9
@@ -1684,7 +1695,14 @@ class IGMN:
         state.setdefault("merge_threshold", None)
         state.setdefault("n_merged_", 0)
         self.__dict__.update(state)
-        derived = {"_checked_rates", "_no_missing", "_max_precision_min", "_full_posterior_key", "_masks_cache"}
+        derived = {
+            "_checked_rates",
+            "_no_missing",
+            "_max_precision_min",
+            "_full_posterior_key",
+            "_masks_cache",
+            "_alpha_index",
+        }
         if not derived <= state.keys():  # an earlier version's pickle: derive them
             self._check_parameters()
 
