@@ -42,6 +42,8 @@ OPTION_SETS = {
         "posterior_dims": [0, 1, 2, 3],
     },
     "posterior-subset": {"posterior_dims": [1, 2, 5]},
+    # alpha dims that are not one contiguous block take the boolean-mask path instead of the slice
+    "alpha-split": {"alpha_dims": [1, 5], "alpha": 0.3, "covariance_rate": "min"},
 }
 
 
