@@ -350,7 +350,7 @@ def target_lines(
         "",
         f"Computed from the rows above. Solved within {WITHIN}: episodes before solve <= {WITHIN}. Ratio: the",
         "better baseline's median (more seeds solved, then smaller median) over Q-IGMN's; `<` / `>` mark bounds",
-        "from censored medians. Steps/s as in the table (runs sharing the cores). What was tried for each",
+        "from censored medians. Steps/s as in the table. What was tried for each",
         "target not met: [tuning.md](tuning.md).",
         "",
         f"| env | Q-IGMN median | solved within {WITHIN} | vs better of DQN/PPO | steps/s |",
@@ -393,7 +393,7 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
         "compare algorithms on the solved fraction and on uncensored medians, not on two censored values.",
         "rl_zoo3 has no DQN or PPO entry for "
         + ", ".join(f"{k} (their {v} entry is used)" for k, v in ZOO_FALLBACK.items())
-        + ". Steps/s were measured with the runs sharing the machine's cores (see `--workers` in the command).",
+        + ". Steps/s depend on how many runs shared the machine's cores at once (`--workers` in the command).",
         "",
         "| env (threshold) | algo | solved | median | IQM [95% CI] | steps to solve | seconds to solve | steps/s |",
         "|---|---|---|---|---|---|---|---|",
@@ -420,9 +420,14 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
             group = by_env[env_id][algo]
             seeds = sorted(r["seed"] for r in group)
             budget = f"budget {group[0]['budget_steps']:,} steps / {group[0]['max_episodes']} episodes"
-            episodes = ", ".join(str(r["episodes"]) for r in sorted(group, key=lambda r: r["seed"]))
+            by_seed = sorted(group, key=lambda r: r["seed"])
+            episodes = ", ".join(str(r["episodes"]) for r in by_seed)
+            rates = ", ".join(
+                _fmt(r["total_steps"] / r["total_seconds"] if r["total_seconds"] else None) for r in by_seed
+            )
             lines.append(
-                f"- {env_id} / {algo}: seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), {budget}; episodes run: {episodes}"
+                f"- {env_id} / {algo}: seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}), {budget}; "
+                f"episodes run: {episodes}; steps/s: {rates}"
             )
     lines += ["", "## Plots", ""]
     rel = os.path.relpath(img_dir, out.parent)
