@@ -572,6 +572,15 @@ def test_non_finite_step_raises_and_model_stays_usable(tmp_path: Path, bad: str,
     assert QIGMN.load(tmp_path / "after_error.zip").igmn.n_updates_ >= 1
 
 
+def test_non_finite_terminal_observation_raises() -> None:
+    """The terminal observation (moved to infos by the VecEnv, beside a finite reset observation) is checked too."""
+    env = DummyVecEnv([lambda: ChainEnv(length=4, bad_at=8)])  # step 8 ends the second episode
+    model = QIGMN(env=env, buffer_size=10, seed=0)
+    with pytest.raises(ValueError, match="non-finite observation.*at step 8"):
+        model.learn(20)
+    assert model._n_updates == 4 and model.replay_buffer.size() == 3  # steps 5-7 wait; step 8 never stored
+
+
 def test_non_finite_observation_in_predict() -> None:
     model = QIGMN("CartPole-v1", seed=0).learn(100)
     with pytest.raises(ValueError, match="NaN or inf"):
@@ -587,6 +596,31 @@ def test_buffer_refuses_to_overflow_and_is_never_sampled() -> None:
     with pytest.raises(NotImplementedError):
         buf.sample(1)
     assert list(buf.ready_envs()) == [0] and buf.pop(0).rewards.shape == (2,) and buf.size() == 0
+
+
+def test_buffer_keeps_one_stack_per_env() -> None:
+    """Two envs at different depths: each push lands on its own env's stack; pos, full and ready_envs follow."""
+    buf = LIFOReplayBuffer(3, spaces.Box(-100, 100, (1,)), spaces.Discrete(2), n_envs=2)
+
+    def push(obs: list[float], done: list[bool]) -> None:
+        o = np.array(obs)[:, None]
+        buf.add(o, o + 1, np.array([0, 1]), np.array(obs), np.array(done), [{}, {}])
+
+    push([0, 10], [False, False])
+    push([1, 11], [False, True])  # env 1's episode ends
+    assert buf.ready_envs().tolist() == [1] and buf.pos == 2 and not buf.full
+    assert buf.pop(1).observations[:, 0].tolist() == [11, 10]  # newest first
+    push([2, 20], [False, False])
+    assert buf.env_pos.tolist() == [3, 1] and buf.ready_envs().tolist() == [0] and buf.pos == 3 and not buf.full
+    with pytest.raises(RuntimeError, match=r"env\(s\) \[0\] is full"):
+        push([3, 21], [False, False])
+    assert buf.env_pos.tolist() == [3, 1]  # the refused push changed nothing
+    stack = buf.pop(0)
+    assert stack.observations[:, 0].tolist() == [2, 1, 0] and stack.rewards.tolist() == [2, 1, 0]
+    assert buf.pop(1).observations[:, 0].tolist() == [20]
+    for t in range(3):
+        push([t, 30 + t], [False, False])
+    assert buf.full and buf.pos == 3 and buf.ready_envs().tolist() == [0, 1]
 
 
 @pytest.mark.parametrize("scale", [1.0, 0.5])
