@@ -157,6 +157,20 @@ def _novelty_threshold(beta: float, df: int) -> float:
     return float(chi2.ppf(1.0 - beta, df))
 
 
+def all_finite(*arrays: np.ndarray) -> bool:
+    """Whether every entry of every array is finite (``np.isfinite(a).all()`` for each).
+
+    One reduction per array in the common case: a finite sum proves every entry finite, since NaN and
+    inf propagate through it.  Only a sum that is not finite (a NaN or inf, or finite values whose sum
+    overflows) falls back to the exact per-entry test.  Checked rows, QIGMN's acting and its stored
+    transitions call it on every step, where ``np.isfinite(a).all()`` costs several microseconds.
+    """
+    total = 0.0
+    for a in arrays:
+        total += float(_SUM(a, None))
+    return math.isfinite(total) or all(bool(np.isfinite(a).all()) for a in arrays)
+
+
 @lru_cache(maxsize=256)
 def _prefix_length(keep_key: bytes) -> int:
     """``n`` when the boolean mask whose ``tobytes()`` is ``keep_key`` is the proper prefix ``[:n]``, else 0.
@@ -1026,7 +1040,7 @@ class IGMN:
         row = np.array(x, dtype=float)
         if row.shape != (self.dim,):
             raise ValueError(f"expected a vector of shape ({self.dim},), got shape {row.shape}")
-        if math.isfinite(_SUM(row, None)):  # the common case in one test: no NaN, no inf
+        if all_finite(row):  # the common case: no NaN, no inf
             return row, self._no_missing
         missing = np.isnan(row)
         if np.isinf(row).any():
@@ -1404,13 +1418,7 @@ class IGMN:
             delta_mu = np.where(finite[:, None], delta_mu, 0.0)
             self.n_rejected_ += int((~finite).sum())
         cache = self._recall_cache
-        fresh = (
-            idx is not None
-            and cache is not None
-            and cache[1] is self.means_
-            and cache[2] is self.precisions_
-            and cache[3] is self.log_det_covariances_
-        )
+        fresh = idx is not None and self._cache_is_current(cache)
         if idx is None:
             means = self.means_ + delta_mu  # eqs. 8, 9
             precisions, log_dets = prec, log_det
@@ -1574,9 +1582,7 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            background = (
-                None if self.background_weight == 0.0 else self._background(slice(None, n_in), slice(n_in, None))
-            )
+            background = self._background(slice(None, n_in), slice(n_in, None))
             mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov, background)
         if single:
             mean = mean[0]
@@ -1672,17 +1678,20 @@ class IGMN:
         The fitted attributes are therefore read-only to users.
         """
         cached = self._recall_cache
-        if (
-            cached is not None
-            and cached[0] == n_in
-            and cached[1] is self.means_
-            and cached[2] is self.precisions_
-            and cached[3] is self.log_det_covariances_
-        ):
+        if self._cache_is_current(cached) and cached[0] == n_in:
             return cached[4]
         terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, n_in)
         self._recall_cache = (n_in, self.means_, self.precisions_, self.log_det_covariances_, terms)
         return terms
+
+    def _cache_is_current(self, cache: tuple | None) -> bool:
+        """Whether ``cache`` (the recall cache) was built from the current parameter arrays (by identity)."""
+        return (
+            cache is not None
+            and cache[1] is self.means_
+            and cache[2] is self.precisions_
+            and cache[3] is self.log_det_covariances_
+        )
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()

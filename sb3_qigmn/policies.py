@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -13,7 +12,7 @@ from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.common.utils import is_vectorized_observation
 
-from sb3_qigmn.igmn import IGMN
+from sb3_qigmn.igmn import IGMN, all_finite
 
 __all__ = ["IGMNPolicy", "check_spaces"]
 
@@ -89,9 +88,7 @@ class IGMNPolicy(BasePolicy):
         if self.igmn is None:
             raise RuntimeError("IGMNPolicy has no estimator attached: use it through QIGMN")
         states = np.asarray(states, dtype=np.float64)
-        # A finite sum proves every entry finite in one scalar test (called once per env step); the
-        # exact test runs only when it fails.
-        if not math.isfinite(float(np.add.reduce(states, None))) and not np.isfinite(states).all():
+        if not all_finite(states):
             bad = np.flatnonzero(~np.isfinite(states).all(axis=1)).tolist()
             raise ValueError(f"observation rows {bad} contain NaN or inf")
         if states.ndim != 2 or states.shape[1] != self.state_dim:

@@ -23,7 +23,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
-from sb3_qigmn.igmn import IGMN
+from sb3_qigmn.igmn import IGMN, all_finite
 from sb3_qigmn.policies import IGMNPolicy, check_spaces
 
 __all__ = ["QIGMN"]
@@ -472,10 +472,9 @@ class QIGMN(OffPolicyAlgorithm):
         infos: list[dict[str, Any]],
     ) -> None:
         """Refuse non-finite data before it reaches the stack, naming the step and env."""
-        # One scalar test per step for the common case: no episode ended (so no terminal observation
-        # to check) and a finite sum (finite only if every term is; an overflowing sum of finite values
-        # falls through to the exact per-env test, which then passes).
-        if dones.any() or not math.isfinite(float(np.add.reduce(new_obs, None)) + float(np.add.reduce(reward, None))):
+        # The per-env test only when an episode ended (its terminal observation is in infos) or the
+        # step's arrays are not all finite: all_finite is one reduction per array in the common case.
+        if dones.any() or not all_finite(new_obs, reward):
             self._check_finite_transition(new_obs, reward, dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         if self._held_steps is not None and self._held_steps.shape == dones.shape:

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from scipy.stats import chi2, multivariate_normal
 
 from sb3_qigmn import IGMN
+from sb3_qigmn.igmn import all_finite
 from sb3_qigmn.reference import NaiveIGMN
 
 DIM = 6
@@ -87,6 +88,22 @@ def test_precision_and_log_det_match_explicit_recursion(name: str, missing: bool
     np.testing.assert_allclose(fast.means_, naive.means_, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(fast.sp_, naive.sp_, rtol=1e-10)
     assert fast.n_pd_clipped_ == naive.n_pd_clipped_
+
+
+@pytest.mark.parametrize(
+    "arrays",
+    [
+        [np.arange(6.0)],
+        [np.array([1.0, np.nan])],
+        [np.array([np.inf, -np.inf])],  # the sum is NaN
+        [np.full(3, 1e308)],  # finite entries whose sum overflows: the exact test decides
+        [np.zeros((2, 3), np.float32), np.array([np.inf], np.float32)],
+        [np.full(2, 3e38, np.float32), np.ones(1, np.float32)],  # float32 overflow, all finite
+        [np.empty(0)],
+    ],
+)
+def test_all_finite_matches_isfinite(arrays: list[np.ndarray]) -> None:
+    assert all_finite(*arrays) == all(np.isfinite(a).all() for a in arrays)
 
 
 def test_paper_stream_exercises_the_pd_rule() -> None:
