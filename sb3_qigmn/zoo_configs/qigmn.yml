@@ -116,7 +116,7 @@ MountainCar-v0:
     covariance_rate: min
 
 Acrobot-v1:
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 1.5e5  # 300 full (500-step) episodes, the issue's 'within 300 episodes' (1e5 gave ~200)
   policy: IGMNPolicy
   buffer_size: 500
   gamma: 0.99
