@@ -72,12 +72,25 @@ class IGMNPolicy(BasePolicy):
         self.state_dim = int(np.prod(observation_space.shape))
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
         self.igmn: IGMN | None = None
+        self.prior_weights: np.ndarray | None = None
 
-    def set_estimator(self, igmn: IGMN) -> None:
-        """Attach the joint [state, Q] estimator (dim = state_dim + n_actions)."""
+    def set_estimator(self, igmn: IGMN, prior_weights: np.ndarray | None = None) -> None:
+        """Attach the joint [state, Q] estimator (dim = state_dim + n_actions).
+
+        :param prior_weights: QIGMN's ``prior_scale`` weights ``W``, shape (n_actions, state_dim):
+            the Q-values become ``recall + states @ W.T``; None: the recall alone
+        """
         if igmn.dim != self.state_dim + self.n_actions:
             raise ValueError(f"estimator has dim {igmn.dim}, expected {self.state_dim} + {self.n_actions}")
+        if prior_weights is not None and (
+            np.shape(prior_weights) != (self.n_actions, self.state_dim) or not np.all(np.isfinite(prior_weights))
+        ):
+            raise ValueError(
+                f"prior_weights must be finite with shape ({self.n_actions}, {self.state_dim}), "
+                f"got shape {np.shape(prior_weights)}"
+            )
         self.igmn = igmn
+        self.prior_weights = prior_weights
 
     def q_values(self, states: np.ndarray) -> np.ndarray:
         """Recalled Q-values.
@@ -93,7 +106,10 @@ class IGMNPolicy(BasePolicy):
             raise ValueError(f"observation rows {bad} contain NaN or inf")
         if states.ndim != 2 or states.shape[1] != self.state_dim:
             raise ValueError(f"expected states of shape (n, {self.state_dim}), got shape {states.shape}")
-        return self.igmn.recall(states, self.state_dim, check_input=False)  # type: ignore[return-value]
+        q = self.igmn.recall(states, self.state_dim, check_input=False)
+        if self.prior_weights is not None:
+            q = q + states @ self.prior_weights.T
+        return q  # type: ignore[return-value]
 
     def predict(
         self,

@@ -144,6 +144,12 @@ class QIGMN(OffPolicyAlgorithm):
         for ``n ~ Zeta(exploration_hold_mu)`` steps (``n >= 1``, heavy-tailed; smaller mu holds
         longer) or until the episode ends. Must be > 1. None (default): plain epsilon-greedy,
         a new draw every step.
+    :param prior_scale: beyond the paper: a randomized prior function (Osband et al. 2018). The
+        agent acts on and bootstraps from ``Q(s, a) = Q_igmn(s, a) + W_a . s`` over the raw
+        observation, with ``W`` (n_actions, state_dim) drawn from ``N(0, prior_scale**2)`` when the
+        model is built and at every restart, and the IGMN learns the residual ``target - W_a . s``.
+        A fresh IGMN recalls the same Q for every action (so its greedy policy repeats one action);
+        with the prior every new model starts as a different random linear policy. 0 (default): off.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, ``merge_threshold`` (applied after every stack), and
         ``missing_covariance`` / ``covariance_rate``, which default here to ``"impute"`` /
@@ -194,6 +200,7 @@ class QIGMN(OffPolicyAlgorithm):
         exploration: Literal["epsilon", "thompson"] = "epsilon",
         thompson_scale: float = 1.0,
         exploration_hold_mu: float | None = None,
+        prior_scale: float = 0.0,
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -264,6 +271,8 @@ class QIGMN(OffPolicyAlgorithm):
         # Per-env state of ez-greedy: the held random action and the steps it has left (0: none held).
         self._held_action: np.ndarray | None = None
         self._held_steps: np.ndarray | None = None
+        self.prior_scale = float(prior_scale)
+        self.prior_weights_: np.ndarray | None = None  # W of prior_scale, (n_actions, state_dim); None: off
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
         self.frozen_ = False
@@ -293,6 +302,10 @@ class QIGMN(OffPolicyAlgorithm):
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
             "exploration": params["exploration"] in ("epsilon", "thompson"),
             "thompson_scale": params["thompson_scale"] >= 0.0 and np.isfinite(params["thompson_scale"]),
+            "prior_scale": isinstance(params["prior_scale"], (int, float, np.integer, np.floating))
+            and not isinstance(params["prior_scale"], bool)
+            and bool(np.isfinite(params["prior_scale"]))
+            and params["prior_scale"] >= 0.0,
         }
         unfreeze = params["unfreeze_threshold"]
         if unfreeze is not None:
@@ -341,11 +354,19 @@ class QIGMN(OffPolicyAlgorithm):
         super()._setup_model()
         if self.igmn is None:  # load() restores the estimator before calling this: keep it
             self.igmn = self._build_estimator()
-        self.policy.set_estimator(self.igmn)
         self.replay_buffer.seed(self.seed)
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
+        if self.prior_weights_ is None:  # load() restores it too
+            self.prior_weights_ = self._draw_prior()
+        self.policy.set_estimator(self.igmn, self.prior_weights_)
+
+    def _draw_prior(self) -> np.ndarray | None:
+        """``W`` of ``prior_scale``, shape (n_actions, state_dim), from the seeded global numpy RNG."""
+        if self.prior_scale == 0.0:
+            return None
+        return np.random.standard_normal((self.policy.n_actions, self.policy.state_dim)) * self.prior_scale
 
     def _observation_ranges(self) -> np.ndarray:
         """Per-dim range of the state: ``obs_range``, else ``high - low``, else ``unbounded_range``."""
@@ -440,6 +461,8 @@ class QIGMN(OffPolicyAlgorithm):
         if not np.isfinite(states).all():
             raise ValueError("observation contains NaN or inf")
         mean, cov = self.igmn.recall(states, self.policy.state_dim, return_cov=True, check_input=False)
+        if self.prior_weights_ is not None:  # the prior shifts the Q means, not their spread
+            mean = mean + states @ self.prior_weights_.T
         # A sample N(mean, cov) per state, through the Cholesky factor (cov is PD; jitter guards rounding).
         jitter = (
             1e-9 * np.eye(self.policy.n_actions) * np.maximum(np.trace(cov, axis1=1, axis2=2), 1e-12)[:, None, None]
@@ -536,7 +559,8 @@ class QIGMN(OffPolicyAlgorithm):
             self._episodes_unfrozen = 0 if self.frozen_ else self._episodes_unfrozen + 1
             if self._episodes_unfrozen >= self.restart_episodes:
                 self.igmn = self._build_estimator()
-                self.policy.set_estimator(self.igmn)
+                self.prior_weights_ = self._draw_prior()  # a new model is a new random linear policy
+                self.policy.set_estimator(self.igmn, self.prior_weights_)
                 self._train_returns.clear()  # the freeze rule judges the new model on its own returns
                 self._episodes_unfrozen = 0
                 self.n_restarts_ += 1
@@ -580,18 +604,26 @@ class QIGMN(OffPolicyAlgorithm):
             self.logger.record("train/learning_rate", alpha)
         discount = self.gamma * (~stack.terminated)
         q_before = self.policy.q_values(states)[np.arange(n), actions]
+        # prior_scale: the bootstrap uses the full Q (IGMN + prior); the IGMN learns the residual.
+        prior_now = prior_next = None
+        if self.prior_weights_ is not None:
+            prior_now, prior_next = states @ self.prior_weights_.T, next_states @ self.prior_weights_.T
         x = np.full((n, state_dim + n_actions), np.nan)
         x[:, :state_dim] = states
         targets = np.empty(n)
         recall, learn = self.igmn.recall, self.igmn.learn
         for i in range(n):
             # States were checked finite when stored; only the target can still go bad (diverging Q).
-            target = float(rewards[i] + discount[i] * recall(next_states[i], state_dim, check_input=False).max())
+            q_next = recall(next_states[i], state_dim, check_input=False)
+            if prior_next is not None:
+                q_next = q_next + prior_next[i]
+            target = float(rewards[i] + discount[i] * q_next.max())
             if self.q_clip is not None:
                 target = min(max(target, self.q_clip[0]), self.q_clip[1])
             if not math.isfinite(target):
                 raise ValueError(f"non-finite Q-learning target {target} at step {self.num_timesteps}: Q diverged")
-            targets[i] = x[i, state_dim + actions[i]] = target
+            targets[i] = target
+            x[i, state_dim + actions[i]] = target if prior_now is None else target - prior_now[i, actions[i]]
             learn(x[i], check_input=False)
         self._n_updates += n
         # igmn_kwargs merge_threshold (beyond the paper): overlaps the pass made are merged once per stack,

@@ -477,6 +477,80 @@ def test_restart_survives_save_and_load(tmp_path: Path) -> None:
     assert loaded.restart_episodes == 3 and loaded.n_restarts_ == 1 and loaded._episodes_unfrozen == 1
 
 
+def test_prior_scale_adds_a_random_linear_prior_to_the_recalled_q() -> None:
+    obs = np.random.default_rng(0).uniform(-0.5, 0.5, size=(64, 4)).astype(np.float32)
+    plain = QIGMN("CartPole-v1", seed=0)
+    assert plain.prior_weights_ is None and plain.policy.prior_weights is None
+    np.testing.assert_array_equal(plain.policy.q_values(obs), plain.igmn.recall(obs.astype(np.float64), 4))
+    model = QIGMN("CartPole-v1", seed=0, q_init=3.0, prior_scale=10.0)
+    w = model.prior_weights_
+    assert w is not None and w.shape == (2, 4) and np.all(w != 0) and model.policy.prior_weights is w
+    assert 3.0 < np.std(w) < 30.0  # N(0, 10^2): a scale-1 or scale-100 draw would fail this
+    states = obs.astype(np.float64)
+    expected = model.igmn.recall(states, 4) + np.einsum("nj,aj->na", states, w)  # direct: Q_igmn + W_a . s
+    np.testing.assert_allclose(model.policy.q_values(obs), expected, rtol=1e-12)
+    # The empty model recalls q_init for both actions, so the greedy policy is the prior's, and not constant.
+    greedy = model.predict(obs, deterministic=True)[0]
+    np.testing.assert_array_equal(greedy, np.argmax(states @ w.T, axis=1))
+    assert 0 < greedy.sum() < len(greedy)
+    assert np.all(plain.predict(obs, deterministic=True)[0] == 0)  # without it: one action everywhere
+
+
+def test_prior_scale_bootstraps_from_the_full_q_and_learns_the_residual() -> None:
+    """Target = r + gamma max_a (Q_igmn(s', a) + W_a . s'); the IGMN learns target - W_a . s."""
+    gamma = 0.5
+    env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=100), max_episode_steps=3)])
+    model = QIGMN(
+        env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, prior_scale=2.0, seed=0
+    )
+    w = model.prior_weights_
+    assert w is not None
+    learned, recalled = _record(model)
+    model.learn(3)  # one episode, truncated at t = 3: every transition bootstraps
+    pass_recalls = [(s_, q) for s_, q in recalled if s_.shape == (1,)]
+    assert len(learned) == len(pass_recalls) == 3
+    for x, (s_next, q_next) in zip(learned, pass_recalls):
+        t = round(float(x[0]) * 10)
+        action = int(np.flatnonzero(~np.isnan(x[1:]))[0])
+        assert s_next[0] == pytest.approx((t + 1) / 10)
+        target = (t + 1) + gamma * max(q_next[a] + w[a, 0] * s_next[0] for a in range(2))
+        assert x[1 + action] == pytest.approx(target - w[action, 0] * x[0], rel=1e-12)
+    assert abs(w[0, 0] - w[1, 0]) * 0.3 > 1e-3  # the prior terms are large enough for a wrong sign to show
+
+
+def test_prior_is_redrawn_at_a_restart_and_kept_by_save_load(tmp_path: Path) -> None:
+    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=2, prior_scale=5.0)
+    first = model.prior_weights_
+    _episode_ends(model, [10.0, 10.0])
+    assert model.n_restarts_ == 1 and model.prior_weights_ is not None
+    assert not np.array_equal(model.prior_weights_, first)  # a new model is a new random linear policy
+    assert model.policy.prior_weights is model.prior_weights_
+    model.learn(300, reset_num_timesteps=False)
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    np.testing.assert_array_equal(loaded.prior_weights_, model.prior_weights_)
+    obs = np.random.default_rng(1).uniform(-0.5, 0.5, size=(32, 4)).astype(np.float32)
+    np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
+
+
+def test_thompson_samples_around_the_q_with_its_prior() -> None:
+    # At temperature 0 the sample is the conditional mean: the Thompson action must be the greedy one.
+    model = QIGMN("CartPole-v1", seed=0, exploration="thompson", thompson_scale=0.0, prior_scale=10.0)
+    obs = np.random.default_rng(2).uniform(-0.5, 0.5, size=(64, 4)).astype(np.float32)
+    actions = model._thompson_actions(obs)
+    np.testing.assert_array_equal(actions, model.predict(obs, deterministic=True)[0])
+    assert 0 < actions.sum() < len(actions)  # the prior splits the states between the actions
+
+
+def test_policy_refuses_prior_weights_of_the_wrong_shape() -> None:
+    model = QIGMN("CartPole-v1", seed=0)
+    with pytest.raises(ValueError, match=r"prior_weights must be finite with shape \(2, 4\)"):
+        model.policy.set_estimator(model.igmn, np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="prior_weights must be finite"):
+        model.policy.set_estimator(model.igmn, np.full((2, 4), np.nan))
+    assert model.policy.prior_weights is None and model.policy.igmn is model.igmn  # state kept
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [
@@ -526,6 +600,9 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"novelty": "some"}, "novelty"),
         ({"obs_range": [1.0, 2.0]}, "obs_range"),
         ({"thompson_scale": -0.5}, "thompson_scale"),
+        ({"prior_scale": -1.0}, "prior_scale"),
+        ({"prior_scale": float("nan")}, "prior_scale"),
+        ({"prior_scale": "big"}, "prior_scale"),
         ({"exploration_hold_mu": 1.0}, "exploration_hold_mu"),
         ({"exploration_hold_mu": "long"}, "exploration_hold_mu"),
         # QIGMN's own argument, passed through igmn_kwargs: was a bare TypeError from inside _setup_model

@@ -43,6 +43,12 @@
 # 555-574, 575-594 and 595-614, against 17/20, 17/20, 16/20 and 14/20 (pooled 74/80, median 50.5,
 # against 64/80, median 62.5); after 10 episodes 17/20 on 535-554, after 3 19/20 and 18/20 on 555-594.
 # On CartPole-v1 the same idea solved 34/60 against the config's 38/60 (seeds 535-594): not adopted there.
+# Tenth sweep (CartPole-v0 only, fresh tuning seeds 839-938, 300 episodes): a randomized prior function
+# (prior_scale: 10, every new model a random linear policy) with a restart after 2 episodes unfrozen and
+# the freeze judged on 2 episodes: 20/20, 39/40 and 40/40 solved on seeds 839-858, 859-898 and 899-938,
+# median episodes 32, 25 and 33, against 15/20, 38/40 and 37/40 (medians 38.5, 33 and 48) for the config
+# before; the same restart and window without the prior: 19/20, 38/40, 38/40 (medians 38, 29.5, 61); the
+# prior with learning off (learning_rate 0) on 839-858: 13/20, median 77.5, so the learning counts.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -85,10 +91,11 @@ CartPole-v0:
   exploration_final_eps: 0.0
   exploration_fraction: 0.05  # 3,000 steps
   freeze_threshold: 195.0
-  freeze_window: 3
+  freeze_window: 2  # see the tenth sweep above
   unfreeze_threshold: 170.0  # see the fourth sweep above
   max_components: 1  # see the ninth sweep above
-  restart_episodes: 5  # see the ninth sweep above
+  restart_episodes: 2  # see the ninth and tenth sweeps above
+  prior_scale: 10.0  # see the tenth sweep above
   replay_order: random
   igmn_kwargs:
     missing_covariance: keep
