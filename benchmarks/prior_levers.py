@@ -1,7 +1,9 @@
 """A randomized prior function for Q-IGMN, tried on tuning seeds and not adopted (docs/tuning.md).
 
 A QIGMN subclass for ``benchmarks/sweep.py --model-class prior_levers.PriorQIGMN``, kept so that the
-figures in docs/tuning.md can be reproduced; the package does not ship it.
+figures in docs/tuning.md can be reproduced. The package's ``QIGMN(prior_scale=...)`` is this subclass
+with ``prior_norm="none"``, ``prior_mode="residual"`` and no anneal (the same draws, bit for bit); the
+other variants here were not adopted.
 
 The lever (Osband et al. 2018, "Randomized prior functions for deep reinforcement learning"): the
 Q-values the agent acts on and bootstraps from are
