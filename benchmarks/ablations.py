@@ -94,11 +94,9 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
         "merge overlapping components after every stack",
         {"igmn_kwargs": {"merge_threshold": 1.0}},
     ),
-    # The paper's single-Gaussian case (Q linear in the state per action), with quick restarts.
-    "single-component": (
-        "one component (linear Q), restart after 10 episodes unfrozen",
-        {"max_components": 1, "restart_episodes": 10},
-    ),
+    # The config's single Gaussian (Q linear in the state per action, the paper's one-component case).
+    "many-components": ("no cap on the number of components (the config has one)", {"max_components": None}),
+    "no-prior": ("no randomized prior function (prior_scale 0)", {"prior_scale": 0.0}),
 }
 
 

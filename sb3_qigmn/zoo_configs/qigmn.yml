@@ -49,26 +49,34 @@
 # median episodes 32, 25 and 33, against 15/20, 38/40 and 37/40 (medians 38.5, 33 and 48) for the config
 # before; the same restart and window without the prior: 19/20, 38/40, 38/40 (medians 38, 29.5, 61); the
 # prior with learning off (learning_rate 0) on 839-858: 13/20, median 77.5, so the learning counts.
+# Eleventh sweep (CartPole-v1 only, fresh tuning seeds 939-998, 300 episodes): CartPole-v0's recipe, one
+# component with the randomized prior (prior_scale: 10), a restart after 2 episodes unfrozen and the freeze
+# on 2 episodes, at CartPole-v0's discount and Q scale (gamma 0.99, q_init 100, clip [0, 100], q_std_ini 30):
+# 19/20 and 34/40 solved on seeds 939-958 and 959-998, median episodes 54 and 60, against 13/20 and 24/40
+# (medians 73.5 and 177) for the config before; the same without the prior 15/40 on 959-998; at gamma 0.98
+# with prior_scale 10 or 5, 17/20 each on 939-958 (medians 93 and 88).
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
   buffer_size: 500
-  gamma: 0.98  # see the fifth sweep above
+  gamma: 0.99  # see the eleventh sweep above (0.98 before, the fifth sweep)
   learning_rate: 0.5
   beta: 0.3
   delta: 0.1  # see the third sweep above
-  q_init: 50.0  # = 1 / (1 - gamma): the largest return-to-go, optimistic
-  q_std_ini: 15.0
-  q_clip: [0.0, 50.0]
+  q_init: 100.0  # = 1 / (1 - gamma): the largest return-to-go, optimistic
+  q_std_ini: 30.0
+  q_clip: [0.0, 100.0]
   novelty: state
   posterior: state
   exploration_initial_eps: 0.1  # see the sixth sweep above
   exploration_final_eps: 0.0
   exploration_fraction: 0.1
   freeze_threshold: 450.0
-  freeze_window: 3
+  freeze_window: 2  # see the eleventh sweep above
   unfreeze_threshold: 400.0  # see the fourth sweep above
-  restart_episodes: 80  # see the eighth sweep above
+  max_components: 1  # see the eleventh sweep above
+  restart_episodes: 2  # see the eleventh sweep above (80 before, the eighth sweep)
+  prior_scale: 10.0  # see the eleventh sweep above
   replay_order: random
   igmn_kwargs:
     missing_covariance: keep
