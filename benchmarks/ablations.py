@@ -44,6 +44,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "fifo": ("single pass oldest-first", {"replay_order": "fifo"}),
     "random": ("single pass in random order", {"replay_order": "random"}),
     "no-alpha": ("no separate rate for the Q dims (p/sp everywhere)", {"separate_q_rate": False}),
+    "alpha": ("the separate rate alpha = 0.5 for the Q dims (paper)", {"separate_q_rate": True, "learning_rate": 0.5}),
     "alpha-schedule": ("alpha annealed linearly to 0 (zoo 'lin_' schedule)", {"learning_rate": "lin_{lr}"}),
     # No freeze means nothing to unfreeze or to count restarts by (QIGMN refuses both without a freeze).
     "no-freeze": (

@@ -29,11 +29,11 @@ def test_cartpole_config_learns_beyond_random() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 5's target (episodes before solve <= 10 on CartPole-v1) is not reached yet: see docs/results.md",
-)
 def test_cartpole_config_solves_within_the_target() -> None:
-    """The target itself: Gym's episodes-before-solve <= 10 on one fixed seed."""
+    """The target itself: Gym's episodes-before-solve <= 10 on one fixed seed (seed 0, fixed since the test
+    was written as a strict xfail; the config met it there first with ``separate_q_rate: false``, at 9).
+
+    One seed is chaotic (see the smoke test above): docs/results.md has the median over ten seeds.
+    """
     run = run_one("qigmn", "CartPole-v1", 0, 110, True, str(DEFAULT_CONFIG))
     assert run["solved_at"] is not None and run["solved_at"] <= 10, run["solved_at"]

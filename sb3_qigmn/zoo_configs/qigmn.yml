@@ -55,12 +55,19 @@
 # 19/20 and 34/40 solved on seeds 939-958 and 959-998, median episodes 54 and 60, against 13/20 and 24/40
 # (medians 73.5 and 177) for the config before; the same without the prior 15/40 on 959-998; at gamma 0.98
 # with prior_scale 10 or 5, 17/20 each on 939-958 (medians 93 and 88).
+# Twelfth sweep (CartPole-v1 only, fresh tuning seeds 999-1078, 300 episodes): no separate rate for the Q
+# dims (separate_q_rate: false, so the Q means move at the IGMN rate p/sp like the state, not at a fixed
+# alpha of 0.5): 38/40 and 40/40 solved on seeds 999-1038 and 1039-1078, median episodes 22.5 and 23,
+# against 34/40 and 33/40 (medians 59.5 and 61.5); delta 0.05 on 999-1038: 31/40 (median 95). It was the
+# ablation table's best row (9/10 against 5/10) that pointed there.
+# CartPole-v0, the same change, fresh seeds 1079-1158: 40/40 and 39/40 solved, medians 16.5 and 23.5,
+# against 39/40 and 39/40 (medians 22 and 28).
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
   buffer_size: 500
   gamma: 0.99  # see the eleventh sweep above (0.98 before, the fifth sweep)
-  learning_rate: 0.5
+  separate_q_rate: false  # see the twelfth sweep above: every dim at the IGMN rate p/sp (no learning_rate)
   beta: 0.3
   delta: 0.1  # see the third sweep above
   q_init: 100.0  # = 1 / (1 - gamma): the largest return-to-go, optimistic
@@ -87,7 +94,7 @@ CartPole-v0:
   policy: IGMNPolicy
   buffer_size: 200
   gamma: 0.99
-  learning_rate: 0.5
+  separate_q_rate: false  # see the twelfth sweep above
   beta: 0.3
   delta: 0.1  # see the third sweep above
   q_init: 100.0
