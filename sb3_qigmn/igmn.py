@@ -157,6 +157,15 @@ def _novelty_threshold(beta: float, df: int) -> float:
     return float(chi2.ppf(1.0 - beta, df))
 
 
+def is_finite_real(value: object) -> bool:
+    """Whether ``value`` is a finite real scalar (Python or numpy int/float; ``bool`` is refused)."""
+    return (
+        isinstance(value, (float, int, np.floating, np.integer))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )
+
+
 def all_finite(*arrays: np.ndarray) -> bool:
     """Whether every entry of every array is finite (``np.isfinite(a).all()`` for each).
 
@@ -977,10 +986,7 @@ class IGMN:
         ):
             raise ValueError(f"max_components must be a positive integer or None, got {self.max_components!r}")
         if self.merge_threshold is not None and not (
-            isinstance(self.merge_threshold, (float, int, np.floating, np.integer))
-            and not isinstance(self.merge_threshold, bool)
-            and math.isfinite(self.merge_threshold)
-            and self.merge_threshold > 0.0
+            is_finite_real(self.merge_threshold) and self.merge_threshold > 0.0
         ):
             raise ValueError(f"merge_threshold must be a finite number > 0 or None, got {self.merge_threshold!r}")
         if (self.v_min is None) != (self.sp_min is None):

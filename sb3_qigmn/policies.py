@@ -108,8 +108,17 @@ class IGMNPolicy(BasePolicy):
             raise ValueError(f"expected states of shape (n, {self.state_dim}), got shape {states.shape}")
         q = self.igmn.recall(states, self.state_dim, check_input=False)
         if self.prior_weights is not None:
-            q = q + states @ self.prior_weights.T
+            q = q + self.prior_values(states)
         return q  # type: ignore[return-value]
+
+    def prior_values(self, states: np.ndarray) -> np.ndarray:
+        """The prior's term ``W_a . s`` of the Q-values (needs ``prior_weights``).
+
+        :param states: array of shape (n, state_dim), float64
+        :return: array of shape (n, n_actions)
+        """
+        assert self.prior_weights is not None
+        return states @ self.prior_weights.T
 
     def predict(
         self,

@@ -23,7 +23,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
-from sb3_qigmn.igmn import IGMN, all_finite
+from sb3_qigmn.igmn import IGMN, all_finite, is_finite_real
 from sb3_qigmn.policies import IGMNPolicy, check_spaces
 
 __all__ = ["QIGMN"]
@@ -302,10 +302,7 @@ class QIGMN(OffPolicyAlgorithm):
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
             "exploration": params["exploration"] in ("epsilon", "thompson"),
             "thompson_scale": params["thompson_scale"] >= 0.0 and np.isfinite(params["thompson_scale"]),
-            "prior_scale": isinstance(params["prior_scale"], (int, float, np.integer, np.floating))
-            and not isinstance(params["prior_scale"], bool)
-            and bool(np.isfinite(params["prior_scale"]))
-            and params["prior_scale"] >= 0.0,
+            "prior_scale": is_finite_real(params["prior_scale"]) and params["prior_scale"] >= 0.0,
         }
         unfreeze = params["unfreeze_threshold"]
         if unfreeze is not None:
@@ -462,7 +459,7 @@ class QIGMN(OffPolicyAlgorithm):
             raise ValueError("observation contains NaN or inf")
         mean, cov = self.igmn.recall(states, self.policy.state_dim, return_cov=True, check_input=False)
         if self.prior_weights_ is not None:  # the prior shifts the Q means, not their spread
-            mean = mean + states @ self.prior_weights_.T
+            mean = mean + self.policy.prior_values(states)
         # A sample N(mean, cov) per state, through the Cholesky factor (cov is PD; jitter guards rounding).
         jitter = (
             1e-9 * np.eye(self.policy.n_actions) * np.maximum(np.trace(cov, axis1=1, axis2=2), 1e-12)[:, None, None]
@@ -607,7 +604,7 @@ class QIGMN(OffPolicyAlgorithm):
         # prior_scale: the bootstrap uses the full Q (IGMN + prior); the IGMN learns the residual.
         prior_now = prior_next = None
         if self.prior_weights_ is not None:
-            prior_now, prior_next = states @ self.prior_weights_.T, next_states @ self.prior_weights_.T
+            prior_now, prior_next = self.policy.prior_values(states), self.policy.prior_values(next_states)
         x = np.full((n, state_dim + n_actions), np.nan)
         x[:, :state_dim] = states
         targets = np.empty(n)
