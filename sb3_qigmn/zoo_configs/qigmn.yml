@@ -62,6 +62,15 @@
 # ablation table's best row (9/10 against 5/10) that pointed there.
 # CartPole-v0, the same change, fresh seeds 1079-1158: 40/40 and 39/40 solved, medians 16.5 and 23.5,
 # against 39/40 and 39/40 (medians 22 and 28).
+# Thirteenth sweep (both CartPoles, fresh tuning seeds 1249-1478, 300 episodes): judge every new model on
+# its first episode alone. freeze_window 1 and restart_episodes 1: one episode at the threshold freezes,
+# any other ends the model, and the next one (a new random linear policy) learns that episode before it
+# acts. No epsilon (the prior explores), and on CartPole-v1 the freeze at the solve threshold 475. CartPole-v1:
+# 40/40 and 40/40 solved on seeds 1319-1358 and 1399-1438, median episodes 3 and 2.5, against 40/40
+# (median 25) for the config before on 1319-1358; CartPole-v0: 39/40 and 40/40 on seeds 1359-1398 and
+# 1439-1478, medians 4.5 and 2, against 39/40 and 39/40 (medians 15 and 20.5). The learning counts: the
+# same with it off (separate_q_rate true, learning_rate 0, the prior's policies alone), CartPole-v1 seeds
+# 1279-1318 (still with epsilon 0.1 and the freeze at 450), 25/40 (median 151) against 38/40 (median 6). docs/tuning.md has each step.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -75,14 +84,13 @@ CartPole-v1:
   q_clip: [0.0, 100.0]
   novelty: state
   posterior: state
-  exploration_initial_eps: 0.1  # see the sixth sweep above
+  exploration_initial_eps: 0.0  # see the thirteenth sweep above: the prior explores (0.1 before, the sixth sweep)
   exploration_final_eps: 0.0
-  exploration_fraction: 0.1
-  freeze_threshold: 450.0
-  freeze_window: 2  # see the eleventh sweep above
+  freeze_threshold: 475.0  # see the thirteenth sweep above: the solve threshold (450 before)
+  freeze_window: 1  # see the thirteenth sweep above: one episode at 475 freezes (2 before)
   unfreeze_threshold: 400.0  # see the fourth sweep above
   max_components: 1  # see the eleventh sweep above
-  restart_episodes: 2  # see the eleventh sweep above (80 before, the eighth sweep)
+  restart_episodes: 1  # see the thirteenth sweep above: a new model after every episode unfrozen (2 before)
   prior_scale: 10.0  # see the eleventh sweep above
   replay_order: random
   igmn_kwargs:
@@ -102,14 +110,13 @@ CartPole-v0:
   q_clip: [0.0, 100.0]
   novelty: state
   posterior: state
-  exploration_initial_eps: 0.1  # see the seventh sweep above
+  exploration_initial_eps: 0.0  # see the thirteenth sweep above (0.1 before, the seventh sweep)
   exploration_final_eps: 0.0
-  exploration_fraction: 0.05  # 3,000 steps
-  freeze_threshold: 195.0
-  freeze_window: 2  # see the tenth sweep above
+  freeze_threshold: 195.0  # the solve threshold
+  freeze_window: 1  # see the thirteenth sweep above (2 before)
   unfreeze_threshold: 170.0  # see the fourth sweep above
   max_components: 1  # see the ninth sweep above
-  restart_episodes: 2  # see the ninth and tenth sweeps above
+  restart_episodes: 1  # see the thirteenth sweep above (2 before, the ninth and tenth sweeps)
   prior_scale: 10.0  # see the tenth sweep above
   replay_order: random
   igmn_kwargs:
