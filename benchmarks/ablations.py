@@ -45,7 +45,11 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "random": ("single pass in random order", {"replay_order": "random"}),
     "no-alpha": ("no separate rate for the Q dims (p/sp everywhere)", {"separate_q_rate": False}),
     "alpha": ("the separate rate alpha = 0.5 for the Q dims (paper)", {"separate_q_rate": True, "learning_rate": 0.5}),
-    "alpha-schedule": ("alpha annealed linearly to 0 (zoo 'lin_' schedule)", {"learning_rate": "lin_{lr}"}),
+    # separate_q_rate on, or a config without it (both CartPoles) would not use the schedule at all.
+    "alpha-schedule": (
+        "alpha annealed linearly to 0 (zoo 'lin_' schedule)",
+        {"separate_q_rate": True, "learning_rate": "lin_{lr}"},
+    ),
     # No freeze means nothing to unfreeze or to count restarts by (QIGMN refuses both without a freeze).
     "no-freeze": (
         "no freeze-on-threshold",
@@ -98,6 +102,19 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     # The config's single Gaussian (Q linear in the state per action, the paper's one-component case).
     "many-components": ("no cap on the number of components (the config has one)", {"max_components": None}),
     "no-prior": ("no randomized prior function (prior_scale 0)", {"prior_scale": 0.0}),
+    # The CartPole configs' tries (docs/tuning.md, thirteenth sweep): each new model judged on one episode.
+    "no-learning": (
+        "learning off (alpha 0 on the Q dims): the prior's random policies alone",
+        {"separate_q_rate": True, "learning_rate": 0.0},
+    ),
+    "two-episode-tries": (
+        "restart and freeze judged on 2 episodes (restart_episodes, freeze_window 2)",
+        {"restart_episodes": 2, "freeze_window": 2},
+    ),
+    "epsilon": (
+        "epsilon-greedy from 0.1 to 0 over the first 10% of training",
+        {"exploration_initial_eps": 0.1, "exploration_final_eps": 0.0, "exploration_fraction": 0.1},
+    ),
 }
 
 
@@ -110,7 +127,7 @@ def variant_hyperparams(env_id: str, name: str, config: dict[str, Any]) -> dict[
         if key == "igmn_kwargs":
             out["igmn_kwargs"] = {**base.get("igmn_kwargs", {}), **value}
         elif key == "learning_rate" and isinstance(value, str):
-            out[key] = value.format(lr=base.get("learning_rate", 0.1))
+            out[key] = value.format(lr=base.get("learning_rate", 0.5))  # 0.5: QIGMN's default rate
         elif key == "delta" and isinstance(value, str):
             out[key] = base.get("delta", 0.5) * float(value[1:])
         elif key == "q_init" and value == "low":
