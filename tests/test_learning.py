@@ -31,7 +31,8 @@ def test_cartpole_config_learns_beyond_random() -> None:
 @pytest.mark.slow
 def test_cartpole_config_solves_within_the_target() -> None:
     """The target itself: Gym's episodes-before-solve <= 10 on one fixed seed (seed 0, fixed since the test
-    was written as a strict xfail; the config met it there first with ``separate_q_rate: false``, at 9).
+    was written as a strict xfail; the config met it there first with ``separate_q_rate: false``, at 9, and
+    solves at 0 since the one-episode tries of docs/tuning.md's thirteenth sweep).
 
     One seed is chaotic (see the smoke test above): docs/results.md has the median over ten seeds.
     """
