@@ -71,6 +71,13 @@
 # 1439-1478, medians 4.5 and 2, against 39/40 and 39/40 (medians 15 and 20.5). The learning counts: the
 # same with it off (separate_q_rate true, learning_rate 0, the prior's policies alone), CartPole-v1 seeds
 # 1279-1318 (still with epsilon 0.1 and the freeze at 450), 25/40 (median 151) against 38/40 (median 6). docs/tuning.md has each step.
+# Fourteenth sweep (Acrobot-v1 only, fresh tuning seeds 1479-1538, 300 episodes): the CartPole recipe, one
+# component, the randomized prior (prior_scale: 30, as tried on Acrobot before) and one-episode tries
+# (freeze_window 1, restart_episodes 1), with a frozen policy replaced when an episode falls below -300:
+# 6/10, 14/20 and 12/20 solved on seeds 1489-1498, 1499-1518 and 1519-1538 (medians 153, 47 and 142),
+# where the config before solved no Acrobot seed in any run; without the unfreeze 4/10 and 11/20 on the
+# first two; learning off (learning_rate 0) 3/10 (seeds 1479-1488, no unfreeze, against 5/10) and 14/20
+# (median 140, against 47) on 1499-1518; separate_q_rate false 11/20 on 1519-1538.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -160,7 +167,11 @@ Acrobot-v1:
   exploration_initial_eps: 0.0
   exploration_final_eps: 0.0
   freeze_threshold: -100.0
-  freeze_window: 3
+  freeze_window: 1  # see the fourteenth sweep above (3 before): one episode at -100 freezes
+  unfreeze_threshold: -300.0  # see the fourteenth sweep above: a frozen policy that falls this low is replaced
+  max_components: 1  # see the fourteenth sweep above
+  restart_episodes: 1  # see the fourteenth sweep above: a new model after every unfrozen episode
+  prior_scale: 30.0  # see the fourteenth sweep above: each new model a random linear policy
   igmn_kwargs:
     missing_covariance: impute
     covariance_rate: min
