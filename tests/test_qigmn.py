@@ -438,6 +438,32 @@ def test_a_frozen_episode_resets_the_restart_count() -> None:
     assert model.n_restarts_ == 1
 
 
+def test_one_episode_tries_as_the_cartpole_configs_use_them() -> None:
+    # freeze_window 1 and restart_episodes 1 (docs/tuning.md, thirteenth sweep): each model is judged on
+    # one episode; a frozen one that falls below the unfreeze level is replaced at once.
+    model = QIGMN(
+        "CartPole-v1",
+        seed=0,
+        freeze_threshold=475.0,
+        freeze_window=1,
+        unfreeze_threshold=400.0,
+        restart_episodes=1,
+        prior_scale=10.0,
+    )
+    _episode_ends(model, [])
+    priors = [model.prior_weights_]
+    _episode_ends(model, [474.0])  # one below the threshold: replaced
+    assert model.n_restarts_ == 1 and not model.frozen_
+    priors.append(model.prior_weights_)
+    _episode_ends(model, [475.0])  # one at it: frozen, kept
+    assert model.frozen_ and model.n_restarts_ == 1
+    _episode_ends(model, [400.0, 500.0])  # not below the unfreeze level: still frozen, still the same model
+    assert model.frozen_ and model.n_restarts_ == 1 and model.prior_weights_ is priors[-1]
+    _episode_ends(model, [399.0])  # thawed by one episode, and that unfrozen episode ends the model
+    assert not model.frozen_ and model.n_restarts_ == 2 and len(model._train_returns) == 0
+    assert not any(np.array_equal(model.prior_weights_, w) for w in priors)
+
+
 def test_merge_threshold_merges_once_after_every_stack() -> None:
     # A threshold every pair meets: one merge pass pairs all components, leaving ceil(K / 2).
     env = make_vec_env(lambda: ChainEnv(length=4), n_envs=1, seed=0)

@@ -77,7 +77,8 @@
 # 6/10, 14/20 and 12/20 solved on seeds 1489-1498, 1499-1518 and 1519-1538 (medians 153, 47 and 142),
 # where the config before solved no Acrobot seed in any run; without the unfreeze 4/10 and 11/20 on the
 # first two; learning off (learning_rate 0) 3/10 (seeds 1479-1488, no unfreeze, against 5/10) and 14/20
-# (median 140, against 47) on 1499-1518; separate_q_rate false 11/20 on 1519-1538.
+# (median 140, against 47) on 1499-1518; separate_q_rate false 11/20 on 1519-1538. After the change,
+# seeds 1549-1568: 15/20 (median 90.5), against 12/20 and 13/20 for prior_scale 10 and 100.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
