@@ -11,11 +11,16 @@ figures in docs/tuning.md can be reproduced; the package does not ship either le
 
     python benchmarks/sweep.py --env CartPole-v1 --seeds 395-414 --max-episodes 300 --workers 2 \\
         --model-class thaw_levers.ThawQIGMN "<the zoo entry as JSON, with {\"thaw_restore\": true}>"
+
+A third, for Acrobot-v1 (``UnfreezeWindowQIGMN``, also not adopted): judge the thaw on the mean of the
+last ``unfreeze_window`` training returns instead of the last ``freeze_window``, so that a policy frozen
+on one lucky episode is replaced when it falls short on average.
 """
 
 from __future__ import annotations
 
 import copy
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -58,3 +63,31 @@ class ThawQIGMN(QIGMN):
         if self.thaw_lr_decay is not None:
             alpha = float(self.lr_schedule(self._current_progress_remaining)) * self.thaw_lr_decay
             self.lr_schedule = lambda _progress: alpha
+
+
+class UnfreezeWindowQIGMN(QIGMN):
+    """QIGMN whose thaw reads the last ``unfreeze_window`` returns (None: ``freeze_window``, then it is QIGMN)."""
+
+    def __init__(self, *args: Any, unfreeze_window: int | None = None, **kwargs: Any):
+        if unfreeze_window is not None and not (isinstance(unfreeze_window, int) and unfreeze_window >= 1):
+            raise ValueError(f"unfreeze_window must be an int >= 1 or None, got {unfreeze_window!r}")
+        self.unfreeze_window = unfreeze_window
+        super().__init__(*args, **kwargs)
+        self._train_returns = deque(maxlen=max(self.freeze_window, self._thaw_window))
+
+    @property
+    def _thaw_window(self) -> int:
+        return self.freeze_window if self.unfreeze_window is None else self.unfreeze_window
+
+    def _update_freeze(self) -> None:
+        """QIGMN's rule, with the freeze on the last ``freeze_window`` returns and the thaw on ``_thaw_window``."""
+        returns = list(self._train_returns)
+        if self.freeze_threshold is None:
+            return
+        if not self.frozen_:
+            if len(returns) >= self.freeze_window and np.mean(returns[-self.freeze_window :]) >= self.freeze_threshold:
+                self.frozen_ = True
+                self.exploration_rate = 0.0
+        elif self.unfreeze_threshold is not None and len(returns) >= self._thaw_window:
+            if np.mean(returns[-self._thaw_window :]) < self.unfreeze_threshold:
+                self.frozen_ = False
