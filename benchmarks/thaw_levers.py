@@ -78,16 +78,3 @@ class UnfreezeWindowQIGMN(QIGMN):
     @property
     def _thaw_window(self) -> int:
         return self.freeze_window if self.unfreeze_window is None else self.unfreeze_window
-
-    def _update_freeze(self) -> None:
-        """QIGMN's rule, with the freeze on the last ``freeze_window`` returns and the thaw on ``_thaw_window``."""
-        returns = list(self._train_returns)
-        if self.freeze_threshold is None:
-            return
-        if not self.frozen_:
-            if len(returns) >= self.freeze_window and np.mean(returns[-self.freeze_window :]) >= self.freeze_threshold:
-                self.frozen_ = True
-                self.exploration_rate = 0.0
-        elif self.unfreeze_threshold is not None and len(returns) >= self._thaw_window:
-            if np.mean(returns[-self._thaw_window :]) < self.unfreeze_threshold:
-                self.frozen_ = False

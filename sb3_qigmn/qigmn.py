@@ -529,19 +529,33 @@ class QIGMN(OffPolicyAlgorithm):
         self._count_for_restart(n_ended)
 
     def _update_freeze(self) -> None:
-        """Freeze (or thaw) on the mean of the last ``freeze_window`` training returns."""
-        if self.freeze_threshold is None or len(self._train_returns) < self.freeze_window:
+        """Freeze on the mean of the last ``freeze_window`` training returns, thaw on the last ``_thaw_window``."""
+        if self.freeze_threshold is None:
             return
-        mean_return = float(np.mean(self._train_returns))
-        if not self.frozen_ and mean_return >= self.freeze_threshold:
-            self.frozen_ = True
-            self.exploration_rate = 0.0
-            if self.verbose >= 1:
-                print(f"QIGMN: frozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
-        elif self.frozen_ and self.unfreeze_threshold is not None and mean_return < self.unfreeze_threshold:
-            self.frozen_ = False  # the frozen policy stopped holding up: learn again
-            if self.verbose >= 1:
-                print(f"QIGMN: unfrozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
+        if not self.frozen_:
+            mean_return = self._mean_of_last(self.freeze_window)
+            if mean_return is not None and mean_return >= self.freeze_threshold:
+                self.frozen_ = True
+                self.exploration_rate = 0.0
+                if self.verbose >= 1:
+                    print(f"QIGMN: frozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
+        elif self.unfreeze_threshold is not None:
+            mean_return = self._mean_of_last(self._thaw_window)
+            if mean_return is not None and mean_return < self.unfreeze_threshold:
+                self.frozen_ = False  # the frozen policy stopped holding up: learn again
+                if self.verbose >= 1:
+                    print(f"QIGMN: unfrozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
+
+    @property
+    def _thaw_window(self) -> int:
+        """Training returns in the thaw's mean: ``freeze_window`` (benchmarks/thaw_levers.py overrides it)."""
+        return self.freeze_window
+
+    def _mean_of_last(self, window: int) -> float | None:
+        """Mean of the last ``window`` training returns; None while fewer episodes have ended."""
+        if len(self._train_returns) < window:
+            return None
+        return float(np.mean(list(self._train_returns)[-window:]))
 
     def _count_for_restart(self, n_episodes: int) -> None:
         """Restart the estimator after ``restart_episodes`` episodes in a row that ended not frozen.
