@@ -51,16 +51,22 @@ class PriorQIGMN(QIGMN):
             raise ValueError(f"unknown prior_norm {prior_norm!r} or prior_mode {prior_mode!r}")
         if prior_fraction is not None and not 0.0 < prior_fraction <= 1.0:
             raise ValueError(f"prior_fraction must be in (0, 1] or None, got {prior_fraction!r}")
-        self.prior_scale = prior_scale
+        # Its own attribute, not ``prior_scale``: QIGMN.__init__ sets ``self.prior_scale`` from its own
+        # (default 0) argument, which zeroed this lever's W from the day the package gained the prior
+        # (2799e8c) until it was caught (docs/tuning.md, MountainCar). QIGMN's prior stays off here.
+        self.lever_prior_scale = prior_scale
         self.prior_norm = prior_norm
         self.prior_mode = prior_mode
         self.prior_fraction = prior_fraction
         super().__init__(*args, **kwargs)
 
     def _draw_prior(self) -> None:
-        """New ``W`` (n_actions, state_dim) and the affine map ``z(s) = (s - centre) / scale``."""
+        """New ``W`` (n_actions, state_dim) and the affine map ``z(s) = (s - centre) / scale``.
+
+        QIGMN calls this at setup and at every restart; returning None keeps QIGMN's own prior off.
+        """
         state_dim = self.policy.state_dim
-        self._prior_w = np.random.standard_normal((self.policy.n_actions, state_dim)) * self.prior_scale
+        self._prior_w = np.random.standard_normal((self.policy.n_actions, state_dim)) * self.lever_prior_scale
         if self.prior_norm == "range":
             low = self.observation_space.low.astype(np.float64).reshape(-1)
             high = self.observation_space.high.astype(np.float64).reshape(-1)
@@ -85,17 +91,10 @@ class PriorQIGMN(QIGMN):
         return self._prior_weight() * (z @ self._prior_w.T)
 
     def _setup_model(self) -> None:
-        super()._setup_model()
-        self._draw_prior()
+        super()._setup_model()  # draws this lever's prior through _draw_prior
         greedy_q = type(self.policy).q_values.__get__(self.policy)
         # The policy acts on Q_igmn + prior in every mode (training and deterministic calls alike).
         self.policy.q_values = lambda states: greedy_q(states) + self.prior(states)  # type: ignore[method-assign]
-
-    def _count_for_restart(self, n_episodes: int) -> None:
-        restarts = self.n_restarts_
-        super()._count_for_restart(n_episodes)
-        if self.n_restarts_ != restarts:  # a new model is a new random linear policy
-            self._draw_prior()
 
     def _learn_stack(self, stack: StackContents) -> None:
         """QIGMN's single pass, with the prior in the bootstrap and (residual mode) out of the target."""
