@@ -16,11 +16,8 @@ A third, for Acrobot-v1 (``UnfreezeWindowQIGMN``, also not adopted): judge the t
 last ``unfreeze_window`` training returns instead of the last ``freeze_window``, so that a policy frozen
 on one lucky episode is replaced when it falls short on average.
 
-A fourth, also for Acrobot-v1 (``SpellBoundQIGMN``): judge a frozen policy on the mean of every return
-it played frozen (its spell so far, not the lucky episode that froze it), against a bar that starts
-low and rises as the spell grows, ``spell_level - spell_margin / sqrt(n)`` after ``n`` frozen
-episodes: a few bad episodes early do not thaw a good policy, a policy that averages below
-``spell_level`` is caught in the end.
+A fourth Acrobot-v1 lever, the thaw on the frozen spell's mean against a rising bar, was prototyped
+here and then adopted into the package as ``QIGMN(unfreeze_margin=...)`` (docs/tuning.md).
 """
 
 from __future__ import annotations
@@ -84,31 +81,3 @@ class UnfreezeWindowQIGMN(QIGMN):
     @property
     def _thaw_window(self) -> int:
         return self.freeze_window if self.unfreeze_window is None else self.unfreeze_window
-
-
-class SpellBoundQIGMN(QIGMN):
-    """QIGMN that also thaws when its frozen spell's mean return falls below a bar rising with the spell.
-
-    ``spell_level`` None: off (then it is QIGMN). The thaw of ``unfreeze_threshold`` still applies.
-    """
-
-    def __init__(self, *args: Any, spell_level: float | None = None, spell_margin: float = 0.0, **kwargs: Any):
-        if spell_level is not None and not (np.isfinite(spell_level) and np.isfinite(spell_margin)):
-            raise ValueError(f"spell_level and spell_margin must be finite, got {spell_level!r}, {spell_margin!r}")
-        if spell_margin < 0.0:
-            raise ValueError(f"spell_margin must be >= 0, got {spell_margin!r}")
-        self.spell_level = spell_level
-        self.spell_margin = spell_margin
-        self._spell: list[float] = []  # training returns played frozen in the current spell
-        super().__init__(*args, **kwargs)
-
-    def _update_freeze(self) -> None:
-        if self.frozen_ and self._train_returns:
-            self._spell.append(self._train_returns[-1])  # this call follows one episode played frozen
-        super()._update_freeze()
-        if self.frozen_ and self.spell_level is not None and self._spell:
-            bar = self.spell_level - self.spell_margin / np.sqrt(len(self._spell))
-            if float(np.mean(self._spell)) < bar:
-                self.frozen_ = False
-        if not self.frozen_:
-            self._spell = []

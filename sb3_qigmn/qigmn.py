@@ -122,6 +122,13 @@ class QIGMN(OffPolicyAlgorithm):
     :param unfreeze_threshold: beyond the paper: once frozen, learning (and the exploration
         schedule) resume when the mean of the last ``freeze_window`` training returns falls below
         it; it must lie below ``freeze_threshold``. None (default): a freeze is final, as in the paper.
+    :param unfreeze_margin: beyond the paper: once frozen, learning also resumes when the mean of the
+        ``n`` training returns played since the freeze falls below ``freeze_threshold -
+        unfreeze_margin / sqrt(n)``. The bar starts low, so a few bad episodes do not thaw a policy
+        that holds on average, and rises towards ``freeze_threshold``, so a policy frozen on one lucky
+        episode that averages below it is caught in the end (docs/tuning.md, Acrobot). The episode
+        that froze the model is not in the mean: it was chosen for being good. Needs
+        ``freeze_threshold``. None (default): off.
     :param restart_episodes: beyond the paper: when this many training episodes in a row end with the
         model not frozen, the estimator is discarded and a new one is built (exploration keeps its
         schedule; the episode just ended is learned into the new one). A frozen episode resets the
@@ -194,6 +201,7 @@ class QIGMN(OffPolicyAlgorithm):
         freeze_threshold: float | None = None,
         freeze_window: int = 100,
         unfreeze_threshold: float | None = None,
+        unfreeze_margin: float | None = None,
         restart_episodes: int | None = None,
         replay_order: ReplayOrder = "lifo",
         q_clip: Sequence[float] | None = None,
@@ -260,6 +268,8 @@ class QIGMN(OffPolicyAlgorithm):
         self.freeze_threshold = freeze_threshold
         self.freeze_window = freeze_window
         self.unfreeze_threshold = unfreeze_threshold
+        self.unfreeze_margin = unfreeze_margin
+        self._spell_returns: list[float] = []  # training returns played frozen since the last freeze
         self.restart_episodes = restart_episodes
         self.n_restarts_ = 0
         self._episodes_unfrozen = 0  # training episodes in a row that ended not frozen (restart_episodes)
@@ -309,6 +319,12 @@ class QIGMN(OffPolicyAlgorithm):
             # Below the freeze threshold, or the model would freeze and unfreeze on the same mean.
             freeze = params["freeze_threshold"]
             checks["unfreeze_threshold"] = bool(np.isfinite(unfreeze)) and freeze is not None and unfreeze < freeze
+        margin = params["unfreeze_margin"]
+        if margin is not None:
+            # The bar is freeze_threshold - margin / sqrt(n): without a freeze rule there is no bar.
+            checks["unfreeze_margin"] = (
+                is_finite_real(margin) and margin >= 0.0 and params["freeze_threshold"] is not None
+            )
         restart = params["restart_episodes"]
         if restart is not None:
             # Without a freeze rule nothing ever resets the count: the model would restart every N episodes.
@@ -523,13 +539,16 @@ class QIGMN(OffPolicyAlgorithm):
             episode = info.get("episode")
             if episode is not None:
                 self._train_returns.append(float(episode["r"]))
+                if self.frozen_:  # played frozen: part of the spell that unfreeze_margin judges
+                    self._spell_returns.append(float(episode["r"]))
                 n_ended += 1
         if n_ended:  # the rule reads only the returns, which change only when an episode ends
             self._update_freeze()
         self._count_for_restart(n_ended)
 
     def _update_freeze(self) -> None:
-        """Freeze on the mean of the last ``freeze_window`` training returns, thaw on the last ``_thaw_window``."""
+        """Freeze on the mean of the last ``freeze_window`` training returns; thaw on the last
+        ``_thaw_window`` (``unfreeze_threshold``) or on the spell's mean (``unfreeze_margin``)."""
         if self.freeze_threshold is None:
             return
         if not self.frozen_:
@@ -537,14 +556,25 @@ class QIGMN(OffPolicyAlgorithm):
             if mean_return is not None and mean_return >= self.freeze_threshold:
                 self.frozen_ = True
                 self.exploration_rate = 0.0
+                self._spell_returns = []
                 if self.verbose >= 1:
                     print(f"QIGMN: frozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
-        elif self.unfreeze_threshold is not None:
+            return
+        reason = None
+        if self.unfreeze_threshold is not None:
             mean_return = self._mean_of_last(self._thaw_window)
             if mean_return is not None and mean_return < self.unfreeze_threshold:
-                self.frozen_ = False  # the frozen policy stopped holding up: learn again
-                if self.verbose >= 1:
-                    print(f"QIGMN: unfrozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
+                reason = f"mean return {mean_return:.1f} of the last {self._thaw_window}"
+        if reason is None and self.unfreeze_margin is not None and self._spell_returns:
+            n = len(self._spell_returns)
+            spell_mean = float(np.mean(self._spell_returns))
+            if spell_mean < self.freeze_threshold - self.unfreeze_margin / np.sqrt(n):
+                reason = f"mean return {spell_mean:.1f} of the {n} played frozen"
+        if reason is not None:
+            self.frozen_ = False  # the frozen policy stopped holding up: learn again
+            self._spell_returns = []
+            if self.verbose >= 1:
+                print(f"QIGMN: unfrozen at step {self.num_timesteps} ({reason})")
 
     @property
     def _thaw_window(self) -> int:

@@ -464,6 +464,37 @@ def test_one_episode_tries_as_the_cartpole_configs_use_them() -> None:
     assert not any(np.array_equal(model.prior_weights_, w) for w in priors)
 
 
+def test_unfreeze_margin_judges_the_frozen_spell_against_a_rising_bar() -> None:
+    # Acrobot-v1's config (docs/tuning.md, fifteenth sweep): after n episodes played frozen, thaw when
+    # their mean falls below freeze_threshold - margin / sqrt(n). The bars here: n=1 -130, n=4 -115,
+    # n=9 -110.
+    model = QIGMN(
+        "Acrobot-v1", seed=0, freeze_threshold=-100.0, freeze_window=1, unfreeze_margin=30.0, max_components=1
+    )
+    _episode_ends(model, [-60.0])  # frozen; the lucky episode is not part of the spell
+    assert model.frozen_ and model._spell_returns == []
+    _episode_ends(model, [-130.0])  # mean -130, not below -130
+    assert model.frozen_
+    _episode_ends(model, [-100.0, -100.0, -130.0])  # mean of 4: -115.0, not below -115
+    assert model.frozen_
+    _episode_ends(model, [-100.0] * 4)  # mean of 8: -107.5 against -100 - 30 / sqrt(8) = -110.6
+    assert model.frozen_
+    _episode_ends(model, [-130.0])  # mean of 9: (-860 - 130) / 9 = -110.0, against -110: held
+    assert model.frozen_
+    _episode_ends(model, [-101.0])  # mean of 10: -109.1 against -109.49: still held
+    assert model.frozen_ and len(model._spell_returns) == 10
+    _episode_ends(model, [-120.0])  # mean of 11: -110.09 against -109.05: thawed
+    assert not model.frozen_ and model._spell_returns == []
+    spell = [-130.0, -100.0, -100.0, -130.0, -100.0, -100.0, -100.0, -100.0, -130.0, -101.0, -120.0]
+    means = np.cumsum(spell) / np.arange(1, len(spell) + 1)
+    bars = -100.0 - 30.0 / np.sqrt(np.arange(1, len(spell) + 1))
+    assert np.flatnonzero(means < bars).tolist() == [len(spell) - 1]  # the direct computation agrees
+    _episode_ends(model, [-200.0])  # unfrozen: a bad episode is not a spell episode
+    assert model._spell_returns == [] and not model.frozen_
+    _episode_ends(model, [-90.0, -139.0])  # frozen again: the new spell starts empty, -139 thaws it at once
+    assert not model.frozen_
+
+
 def test_merge_threshold_merges_once_after_every_stack() -> None:
     # A threshold every pair meets: one merge pass pairs all components, leaving ceil(K / 2).
     env = make_vec_env(lambda: ChainEnv(length=4), n_envs=1, seed=0)
@@ -629,6 +660,9 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"prior_scale": -1.0}, "prior_scale"),
         ({"prior_scale": float("nan")}, "prior_scale"),
         ({"prior_scale": "big"}, "prior_scale"),
+        ({"unfreeze_margin": 30.0}, "unfreeze_margin"),  # no freeze_threshold: no bar to fall below
+        ({"unfreeze_margin": -1.0, "freeze_threshold": 400.0}, "unfreeze_margin"),
+        ({"unfreeze_margin": float("inf"), "freeze_threshold": 400.0}, "unfreeze_margin"),
         ({"exploration_hold_mu": 1.0}, "exploration_hold_mu"),
         ({"exploration_hold_mu": "long"}, "exploration_hold_mu"),
         # QIGMN's own argument, passed through igmn_kwargs: was a bare TypeError from inside _setup_model

@@ -79,6 +79,11 @@
 # first two; learning off (learning_rate 0) 3/10 (seeds 1479-1488, no unfreeze, against 5/10) and 14/20
 # (median 140, against 47) on 1499-1518; separate_q_rate false 11/20 on 1519-1538. After the change,
 # seeds 1549-1568: 15/20 (median 90.5), against 12/20 and 13/20 for prior_scale 10 and 100.
+# Fifteenth sweep (Acrobot-v1 only, fresh tuning seeds 1639-1698, 300 episodes): a frozen policy is also
+# replaced when the mean of its n frozen returns falls below -100 - 30/sqrt(n) (unfreeze_margin), which
+# catches policies frozen on one lucky episode that average -105 to -120: 15/20, 16/20 and 19/20 on seeds
+# 1639-1658, 1659-1678 and 1679-1698 (medians 90.5, 96.5, 80), against 10/20, 13/20 and 13/20 without it;
+# margin 15 gave 15/20 and margin 60 14/20 and 15/20.
 CartPole-v1:
   n_timesteps: !!float 1.5e5  # 300 full episodes: the issue's 'within 300 episodes' needs that budget
   policy: IGMNPolicy
@@ -170,6 +175,7 @@ Acrobot-v1:
   freeze_threshold: -100.0
   freeze_window: 1  # see the fourteenth sweep above (3 before): one episode at -100 freezes
   unfreeze_threshold: -300.0  # see the fourteenth sweep above: a frozen policy that falls this low is replaced
+  unfreeze_margin: 30.0  # see the fifteenth sweep above: also replaced when its frozen mean falls below -100 - 30/sqrt(n)
   max_components: 1  # see the fourteenth sweep above
   restart_episodes: 1  # see the fourteenth sweep above: a new model after every unfrozen episode
   prior_scale: 30.0  # see the fourteenth sweep above: each new model a random linear policy
