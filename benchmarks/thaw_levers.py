@@ -1,4 +1,4 @@
-"""Two thaw levers for CartPole-v1, tried on tuning seeds and not adopted (docs/tuning.md).
+"""Thaw and restart levers for CartPole-v1 and Acrobot-v1, tried on tuning seeds (docs/tuning.md).
 
 A QIGMN subclass for ``benchmarks/sweep.py --model-class thaw_levers.ThawQIGMN``, kept so that the
 figures in docs/tuning.md can be reproduced; the package does not ship either lever.
@@ -18,6 +18,9 @@ on one lucky episode is replaced when it falls short on average.
 
 A fourth Acrobot-v1 lever, the thaw on the frozen spell's mean against a rising bar, was prototyped
 here and then adopted into the package as ``QIGMN(unfreeze_margin=...)`` (docs/tuning.md).
+
+A fifth, for Acrobot-v1 (``KeepEstimatorQIGMN``): restarts that draw a new prior but keep the
+estimator, so that each new random linear policy acts on an IGMN that learned every failed episode.
 """
 
 from __future__ import annotations
@@ -81,3 +84,20 @@ class UnfreezeWindowQIGMN(QIGMN):
     @property
     def _thaw_window(self) -> int:
         return self.freeze_window if self.unfreeze_window is None else self.unfreeze_window
+
+
+class KeepEstimatorQIGMN(QIGMN):
+    """QIGMN whose restarts draw a new prior but keep the estimator (``keep_estimator``; False: QIGMN).
+
+    With one-episode tries each new model learns only the episode that ended the one before; kept, the
+    estimator has learned every failed episode when the next random linear policy acts on it.
+    """
+
+    def __init__(self, *args: Any, keep_estimator: bool = False, **kwargs: Any):
+        self.keep_estimator = keep_estimator
+        super().__init__(*args, **kwargs)
+
+    def _build_estimator(self) -> IGMN:
+        if self.keep_estimator and self.igmn is not None:
+            return self.igmn  # a restart: only the prior is new
+        return super()._build_estimator()
