@@ -21,6 +21,9 @@ here and then adopted into the package as ``QIGMN(unfreeze_margin=...)`` (docs/t
 
 A fifth, for Acrobot-v1 (``KeepEstimatorQIGMN``): restarts that draw a new prior but keep the
 estimator, so that each new random linear policy acts on an IGMN that learned every failed episode.
+
+A sixth, for Acrobot-v1 (``RelearnQIGMN``): each new model also learns the last ``relearn_stacks``
+stacks, with the residual targets recomputed against its own prior. Neither was adopted.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from sb3_qigmn import QIGMN
+from sb3_qigmn.buffers import StackContents
 from sb3_qigmn.igmn import IGMN
 
 
@@ -101,3 +105,31 @@ class KeepEstimatorQIGMN(QIGMN):
         if self.keep_estimator and self.igmn is not None:
             return self.igmn  # a restart: only the prior is new
         return super()._build_estimator()
+
+
+class RelearnQIGMN(QIGMN):
+    """QIGMN whose new models also learn the last ``relearn_stacks`` learned stacks (0: QIGMN).
+
+    Unlike ``KeepEstimatorQIGMN`` the residual targets are recomputed against the new prior: at each
+    restart the new estimator replays the kept stacks, oldest first, before the stack of the episode
+    that ended the last model (which ``train`` learns next, as in QIGMN).
+    """
+
+    def __init__(self, *args: Any, relearn_stacks: int = 0, **kwargs: Any):
+        if not (isinstance(relearn_stacks, int) and relearn_stacks >= 0):
+            raise ValueError(f"relearn_stacks must be an int >= 0, got {relearn_stacks!r}")
+        self.relearn_stacks = relearn_stacks
+        self._recent: deque[StackContents] = deque(maxlen=max(relearn_stacks, 1))
+        super().__init__(*args, **kwargs)
+
+    def _learn_stack(self, stack: StackContents) -> None:
+        super()._learn_stack(stack)
+        if self.relearn_stacks:
+            self._recent.append(StackContents(*(np.array(a, copy=True) for a in stack)))
+
+    def _count_for_restart(self, n_episodes: int) -> None:
+        restarts = self.n_restarts_
+        super()._count_for_restart(n_episodes)
+        if self.relearn_stacks and self.n_restarts_ != restarts:
+            for stack in list(self._recent):
+                QIGMN._learn_stack(self, stack)  # not re-kept

@@ -10,6 +10,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from prior_levers import PriorQIGMN  # noqa: E402
+from thaw_levers import KeepEstimatorQIGMN, RelearnQIGMN  # noqa: E402
+
+from sb3_qigmn import QIGMN  # noqa: E402
 
 
 def test_prior_lever_acts_on_its_own_draw() -> None:
@@ -48,3 +51,41 @@ def test_prior_lever_draws_a_new_prior_at_each_restart() -> None:
 def test_prior_lever_rejects_a_bad_scale() -> None:
     with pytest.raises(ValueError, match="prior_scale"):
         PriorQIGMN("IGMNPolicy", "CartPole-v1", prior_scale=-1.0)
+
+
+def _one_episode_tries(cls: type, **kwargs: object) -> QIGMN:
+    return cls(
+        "CartPole-v1",
+        seed=6,
+        max_components=1,
+        prior_scale=10.0,
+        freeze_threshold=475.0,
+        freeze_window=1,
+        restart_episodes=1,
+        **kwargs,
+    )
+
+
+def test_keep_estimator_lever_keeps_the_estimator_and_draws_a_new_prior() -> None:
+    model = _one_episode_tries(KeepEstimatorQIGMN, keep_estimator=True)
+    igmn, prior = model.igmn, model.prior_weights_.copy()
+    model._count_for_restart(1)
+    assert model.n_restarts_ == 1 and model.igmn is igmn
+    assert not np.allclose(model.prior_weights_, prior)
+    plain = _one_episode_tries(KeepEstimatorQIGMN)
+    igmn = plain.igmn
+    plain._count_for_restart(1)
+    assert plain.igmn is not igmn  # off: QIGMN's restart
+
+
+def test_relearn_lever_replays_the_kept_stacks_into_each_new_model() -> None:
+    model = _one_episode_tries(RelearnQIGMN, relearn_stacks=2)
+    model.learn(300)  # CartPole episodes of a few dozen steps: several tries, each one stack
+    assert model.n_restarts_ >= 3 and len(model._recent) == 2
+    kept = sum(len(stack.rewards) for stack in model._recent)
+    updates, restarts, igmn = model._n_updates, model.n_restarts_, model.igmn
+    assert not model.frozen_  # 300 steps hold no 475-step episode: the next episode end restarts
+    model._count_for_restart(1)
+    assert model.n_restarts_ == restarts + 1 and model.igmn is not igmn
+    assert model._n_updates == updates + kept  # the kept stacks learned into the new estimator
+    assert len(model._recent) == 2  # replayed stacks are not kept twice
