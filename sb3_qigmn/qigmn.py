@@ -269,7 +269,8 @@ class QIGMN(OffPolicyAlgorithm):
         self.freeze_window = freeze_window
         self.unfreeze_threshold = unfreeze_threshold
         self.unfreeze_margin = unfreeze_margin
-        self._spell_returns: list[float] = []  # training returns played frozen since the last freeze
+        # Training returns played frozen since the last freeze (kept only with unfreeze_margin).
+        self._spell_returns: list[float] = []
         self.restart_episodes = restart_episodes
         self.n_restarts_ = 0
         self._episodes_unfrozen = 0  # training episodes in a row that ended not frozen (restart_episodes)
@@ -539,7 +540,7 @@ class QIGMN(OffPolicyAlgorithm):
             episode = info.get("episode")
             if episode is not None:
                 self._train_returns.append(float(episode["r"]))
-                if self.frozen_:  # played frozen: part of the spell that unfreeze_margin judges
+                if self.frozen_ and self.unfreeze_margin is not None:  # the spell unfreeze_margin judges
                     self._spell_returns.append(float(episode["r"]))
                 n_ended += 1
         if n_ended:  # the rule reads only the returns, which change only when an episode ends
@@ -555,8 +556,7 @@ class QIGMN(OffPolicyAlgorithm):
             mean_return = self._mean_of_last(self.freeze_window)
             if mean_return is not None and mean_return >= self.freeze_threshold:
                 self.frozen_ = True
-                self.exploration_rate = 0.0
-                self._spell_returns = []
+                self.exploration_rate = 0.0  # (the spell is empty: only the thaw below ends one)
                 if self.verbose >= 1:
                     print(f"QIGMN: frozen at step {self.num_timesteps} (mean return {mean_return:.1f})")
             return
