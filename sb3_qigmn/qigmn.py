@@ -131,8 +131,15 @@ class QIGMN(OffPolicyAlgorithm):
         ``freeze_threshold``. None (default): off.
     :param restart_episodes: beyond the paper: when this many training episodes in a row end with the
         model not frozen, the estimator is discarded and a new one is built (exploration keeps its
-        schedule; the episode just ended is learned into the new one). A frozen episode resets the
+        schedule; the episode just ended is learned into the new one, unless ``restart_learns_episode``
+        is False). A frozen episode resets the
         count. Needs ``freeze_threshold``. None (default): never restart.
+    :param restart_learns_episode: beyond the paper: whether the model built at a restart learns
+        the stacks under way (the episode that ended the old model) before it acts. True (default,
+        the CartPole configs): it does. False: they are dropped, so a new model plays its prior
+        alone and is frozen, if it is, on the policy that scored. On Acrobot a goal-reaching episode
+        learned into a new model with another prior made its first episode fail nine times in ten
+        (docs/tuning.md, the sixteenth sweep).
     :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
     :param q_clip: ``(low, high)`` bounds for the Q-learning targets, e.g.
         ``(r_min / (1 - gamma), r_max / (1 - gamma))``: guards against the
@@ -157,6 +164,11 @@ class QIGMN(OffPolicyAlgorithm):
         model is built and at every restart, and the IGMN learns the residual ``target - W_a . s``.
         A fresh IGMN recalls the same Q for every action (so its greedy policy repeats one action);
         with the prior every new model starts as a different random linear policy. 0 (default): off.
+    :param prior_features: beyond the paper: indices into the flattened observation that the
+        prior reads; ``W``'s other columns are zero (drawn, then zeroed, so the chosen columns get
+        the same draws as the full prior). A hand choice of features: on Acrobot, the two joint
+        velocities (4, 5) make every new model a "torque with the swing" policy of random sign and
+        weights (docs/tuning.md). Needs ``prior_scale > 0``. None (default): every dim.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, ``merge_threshold`` (applied after every stack), and
         ``missing_covariance`` / ``covariance_rate``, which default here to ``"impute"`` /
@@ -203,12 +215,14 @@ class QIGMN(OffPolicyAlgorithm):
         unfreeze_threshold: float | None = None,
         unfreeze_margin: float | None = None,
         restart_episodes: int | None = None,
+        restart_learns_episode: bool = True,
         replay_order: ReplayOrder = "lifo",
         q_clip: Sequence[float] | None = None,
         exploration: Literal["epsilon", "thompson"] = "epsilon",
         thompson_scale: float = 1.0,
         exploration_hold_mu: float | None = None,
         prior_scale: float = 0.0,
+        prior_features: Sequence[int] | None = None,
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -250,6 +264,7 @@ class QIGMN(OffPolicyAlgorithm):
             except TypeError:
                 self.env.close()
                 raise
+            self._check_prior_features(prior_features)
         self.exploration_fraction = exploration_fraction
         self.exploration_initial_eps = exploration_initial_eps
         self.exploration_final_eps = exploration_final_eps
@@ -272,6 +287,9 @@ class QIGMN(OffPolicyAlgorithm):
         # Training returns played frozen since the last freeze (kept only with unfreeze_margin).
         self._spell_returns: list[float] = []
         self.restart_episodes = restart_episodes
+        self.restart_learns_episode = restart_learns_episode
+        # Per env: the stack under way holds the old model's steps and is dropped (restart_learns_episode).
+        self._stale_stacks = np.zeros(0, dtype=bool)
         self.n_restarts_ = 0
         self._episodes_unfrozen = 0  # training episodes in a row that ended not frozen (restart_episodes)
         self.replay_order = replay_order
@@ -283,6 +301,7 @@ class QIGMN(OffPolicyAlgorithm):
         self._held_action: np.ndarray | None = None
         self._held_steps: np.ndarray | None = None
         self.prior_scale = float(prior_scale)
+        self.prior_features = None if prior_features is None else [int(i) for i in prior_features]
         self.prior_weights_: np.ndarray | None = None  # W of prior_scale, (n_actions, state_dim); None: off
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
@@ -313,6 +332,7 @@ class QIGMN(OffPolicyAlgorithm):
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
             "exploration": params["exploration"] in ("epsilon", "thompson"),
             "thompson_scale": params["thompson_scale"] >= 0.0 and np.isfinite(params["thompson_scale"]),
+            "restart_learns_episode": isinstance(params["restart_learns_episode"], (bool, np.bool_)),
             "prior_scale": is_finite_real(params["prior_scale"]) and params["prior_scale"] >= 0.0,
         }
         unfreeze = params["unfreeze_threshold"]
@@ -325,6 +345,18 @@ class QIGMN(OffPolicyAlgorithm):
             # The bar is freeze_threshold - margin / sqrt(n): without a freeze rule there is no bar.
             checks["unfreeze_margin"] = (
                 is_finite_real(margin) and margin >= 0.0 and params["freeze_threshold"] is not None
+            )
+        features = params["prior_features"]
+        if features is not None:
+            # Distinct non-negative ints; the upper bound needs the env (_check_prior_features).
+            # Without a prior scale there is no prior for them to select from.
+            checks["prior_features"] = (
+                isinstance(features, (Sequence, np.ndarray))
+                and len(features) > 0
+                and all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= 0 for i in features)
+                and len(set(features)) == len(features)
+                and is_finite_real(params["prior_scale"])
+                and params["prior_scale"] > 0.0
             )
         restart = params["restart_episodes"]
         if restart is not None:
@@ -346,6 +378,18 @@ class QIGMN(OffPolicyAlgorithm):
             if not ok:
                 raise ValueError(f"invalid QIGMN hyperparameter {name}={params[name]!r}")
         QIGMN._check_igmn_kwargs(params["igmn_kwargs"] or {})
+
+    def _check_prior_features(self, features: Sequence[int] | None) -> None:
+        """ValueError (env closed) when a ``prior_features`` index is past the observation's last dim."""
+        if features is None or self.env is None:
+            return
+        state_dim = int(np.prod(self.observation_space.shape))  # type: ignore[arg-type]
+        if max(features) >= state_dim:
+            self.env.close()
+            raise ValueError(
+                f"invalid QIGMN hyperparameter prior_features={list(features)!r}: the observation has "
+                f"{state_dim} dims (indices 0 to {state_dim - 1})"
+            )
 
     @staticmethod
     def _check_igmn_kwargs(igmn_kwargs: dict[str, Any]) -> None:
@@ -369,6 +413,7 @@ class QIGMN(OffPolicyAlgorithm):
         if self.igmn is None:  # load() restores the estimator before calling this: keep it
             self.igmn = self._build_estimator()
         self.replay_buffer.seed(self.seed)
+        self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
@@ -380,7 +425,13 @@ class QIGMN(OffPolicyAlgorithm):
         """``W`` of ``prior_scale``, shape (n_actions, state_dim), from the seeded global numpy RNG."""
         if self.prior_scale == 0.0:
             return None
-        return np.random.standard_normal((self.policy.n_actions, self.policy.state_dim)) * self.prior_scale
+        weights = np.random.standard_normal((self.policy.n_actions, self.policy.state_dim)) * self.prior_scale
+        if self.prior_features is not None:
+            # Zeroed after the draw, so the RNG stream (and later draws) match the full prior's.
+            unread = np.ones(self.policy.state_dim, dtype=bool)
+            unread[self.prior_features] = False
+            weights[:, unread] = 0.0
+        return weights
 
     def _observation_ranges(self) -> np.ndarray:
         """Per-dim range of the state: ``obs_range``, else ``high - low``, else ``unbounded_range``."""
@@ -605,6 +656,9 @@ class QIGMN(OffPolicyAlgorithm):
                 self._train_returns.clear()  # the freeze rule judges the new model on its own returns
                 self._episodes_unfrozen = 0
                 self.n_restarts_ += 1
+                if not self.restart_learns_episode:
+                    # Every env's stack: the ending env's last step is stored after this call, into it.
+                    self._stale_stacks[:] = True
                 if self.verbose >= 1:
                     print(f"QIGMN: restarted at step {self.num_timesteps} ({self.restart_episodes} episodes unfrozen)")
 
@@ -613,6 +667,9 @@ class QIGMN(OffPolicyAlgorithm):
         """Learn every stack that is ready (full, or its episode ended), once, then empty it."""
         for env_idx in self.replay_buffer.ready_envs():
             stack = self.replay_buffer.pop(int(env_idx))
+            if self._stale_stacks[env_idx]:  # the old model's steps (restart_learns_episode=False)
+                self._stale_stacks[env_idx] = False
+                continue
             if not self.frozen_:
                 self._learn_stack(stack)
         self.logger.record("train/frozen", int(self.frozen_))

@@ -526,6 +526,32 @@ def test_restart_counts_the_episodes_of_every_env_and_keeps_their_stacks() -> No
     assert model.replay_buffer.size() == 0
 
 
+def test_restart_learns_episode_false_drops_the_stacks_under_way_and_only_those() -> None:
+    # As above, with restart_learns_episode=False: the stacks under way at a restart hold the old
+    # model's steps and are dropped; the stacks after them are learned as usual.
+    env = make_vec_env(lambda: ChainEnv(length=4), n_envs=2, seed=0)
+    model = QIGMN(
+        env=env, buffer_size=10, seed=0, freeze_threshold=1e4, restart_episodes=3, restart_learns_episode=False
+    )
+    model.learn(8)  # env step 4: 2 episodes, no restart; both stacks learned into the first model
+    first = model.igmn
+    assert first.n_updates_ + first.n_created_ == 8
+    model.learn(8, reset_num_timesteps=False)  # env step 8: the 3rd episode restarts
+    assert model.n_restarts_ == 1 and model.igmn is not first
+    assert model.igmn.n_updates_ + model.igmn.n_created_ == 0 and model.replay_buffer.size() == 0
+    assert first.n_updates_ + first.n_created_ == 8  # the old model did not learn them either
+    model.learn(8, reset_num_timesteps=False)  # env step 12: episodes 2 and 3 of the new count: restart
+    assert model.n_restarts_ == 2 and model.igmn.n_updates_ + model.igmn.n_created_ == 0
+    model.learn(8, reset_num_timesteps=False)  # env step 16: 2 episodes, no restart: both learned
+    assert model.n_restarts_ == 2 and model.igmn.n_updates_ + model.igmn.n_created_ == 8
+
+
+@pytest.mark.parametrize("bad", ["no", 0, None])
+def test_bad_restart_learns_episode(bad: Any) -> None:
+    with pytest.raises(ValueError, match="restart_learns_episode"):
+        QIGMN("CartPole-v1", restart_learns_episode=bad)
+
+
 def test_restart_survives_save_and_load(tmp_path: Path) -> None:
     model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=3)
     _episode_ends(model, [10.0, 10.0, 10.0, 10.0])
@@ -588,6 +614,40 @@ def test_prior_is_redrawn_at_a_restart_and_kept_by_save_load(tmp_path: Path) -> 
     np.testing.assert_array_equal(loaded.prior_weights_, model.prior_weights_)
     obs = np.random.default_rng(1).uniform(-0.5, 0.5, size=(32, 4)).astype(np.float32)
     np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
+
+
+def test_prior_features_zero_the_columns_the_prior_does_not_read(tmp_path: Path) -> None:
+    """The chosen columns keep the full prior's draws, the others are 0, at setup and at every restart."""
+    kwargs = dict(seed=3, freeze_threshold=-100.0, freeze_window=1, restart_episodes=1, prior_scale=30.0)
+    full = QIGMN("Acrobot-v1", **kwargs)
+    model = QIGMN("Acrobot-v1", prior_features=[4, 5], **kwargs)
+    w = model.prior_weights_
+    assert w is not None and w.shape == (3, 6)
+    np.testing.assert_array_equal(w[:, :4], 0.0)
+    np.testing.assert_array_equal(w[:, 4:], full.prior_weights_[:, 4:])  # type: ignore[index]
+    assert np.all(w[:, 4:] != 0)
+    # The recalled Q reads only the velocities: a direct W . s over dims 4 and 5.
+    obs = np.random.default_rng(0).uniform(-1.0, 1.0, size=(32, 6)).astype(np.float32)
+    states = obs.astype(np.float64)
+    expected = model.igmn.recall(states, 6) + states[:, 4:] @ w[:, 4:].T
+    np.testing.assert_allclose(model.policy.q_values(obs), expected, rtol=1e-12)
+    _episode_ends(model, [-500.0])
+    redrawn = model.prior_weights_
+    assert model.n_restarts_ == 1 and redrawn is not None and not np.array_equal(redrawn, w)
+    np.testing.assert_array_equal(redrawn[:, :4], 0.0)
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m")
+    assert loaded.prior_features == [4, 5]
+    np.testing.assert_array_equal(loaded.prior_weights_, redrawn)
+
+
+def test_prior_features_past_the_observation_raise_and_close_the_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = DummyVecEnv([lambda: gym.make("CartPole-v1")])
+    closed: list[bool] = []
+    monkeypatch.setattr(env, "close", lambda: closed.append(True))
+    with pytest.raises(ValueError, match=r"prior_features=\[4\]: the observation has 4 dims"):
+        QIGMN(env=env, prior_scale=10.0, prior_features=[4])
+    assert closed == [True]  # the env QIGMN built its check on is not leaked
 
 
 def test_thompson_samples_around_the_q_with_its_prior() -> None:
@@ -660,6 +720,11 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"prior_scale": -1.0}, "prior_scale"),
         ({"prior_scale": float("nan")}, "prior_scale"),
         ({"prior_scale": "big"}, "prior_scale"),
+        ({"prior_features": [0], "prior_scale": 0.0}, "prior_features"),  # no prior to select from
+        ({"prior_features": [], "prior_scale": 10.0}, "prior_features"),
+        ({"prior_features": [1, 1], "prior_scale": 10.0}, "prior_features"),
+        ({"prior_features": [-1], "prior_scale": 10.0}, "prior_features"),
+        ({"prior_features": [0.5], "prior_scale": 10.0}, "prior_features"),
         ({"unfreeze_margin": 30.0}, "unfreeze_margin"),  # no freeze_threshold: no bar to fall below
         ({"unfreeze_margin": -1.0, "freeze_threshold": 400.0}, "unfreeze_margin"),
         ({"unfreeze_margin": float("inf"), "freeze_threshold": 400.0}, "unfreeze_margin"),
