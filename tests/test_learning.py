@@ -38,3 +38,15 @@ def test_cartpole_config_solves_within_the_target() -> None:
     """
     run = run_one("qigmn", "CartPole-v1", 0, 110, True, str(DEFAULT_CONFIG))
     assert run["solved_at"] is not None and run["solved_at"] <= 10, run["solved_at"]
+
+
+def test_acrobot_config_solves_every_seed_within_the_target() -> None:
+    """Acrobot-v1's targets on three fixed seeds (0-2, not among the tuning seeds of the config's sweep):
+    each solves within 300 episodes, and the median seed within 10.
+
+    The config never learns (docs/tuning.md, sixteenth sweep): this checks its random search over the
+    prior's policies with the freeze and thaw rules, end to end through the zoo config.
+    """
+    solved = [run_one("qigmn", "Acrobot-v1", seed, 300, True, str(DEFAULT_CONFIG))["solved_at"] for seed in (0, 1, 2)]
+    assert None not in solved, solved
+    assert sorted(solved)[1] <= 10, solved
