@@ -9,8 +9,18 @@ left" (angle 0, bias 0 is "push the way the car moves"), on a grid of angles and
 by its mean return over the same ``--episodes`` start states; then the best grid point again on as many
 fresh start states, which is its unbiased score. Gym's threshold is a 100-episode mean of -110.
 
+The two-action grid misses what a one-component model's greedy policy can also do: the argmax of three
+affine Q-values (one per action) cuts the state plane into three convex regions, one of them coasting.
+``--cem`` searches that class, ``argmax_a W_a . (z_pos, z_vel, 1)`` with ``W`` (3, 3), with a
+cross-entropy method (200 draws per iteration, the best 20 refit a diagonal Gaussian) scored on
+``--cem-starts`` start positions by a vectorized copy of Gym's MountainCar dynamics (checked against
+Gym's own env on a few draws before the search), then scores the search's mean ``W`` with Gym's env on
+fresh start states. It also counts how many of 5,000 draws of ``W ~ N(0, 1)`` (the prior's kind of
+draw) reach -110 over 30 start states. This is a policy search, done only to measure the class.
+
     python benchmarks/linear_ceiling.py                      # 37 angles x 25 biases, 30 + 30 episodes
     python benchmarks/linear_ceiling.py --angles 73 --biases 41 --episodes 100
+    python benchmarks/linear_ceiling.py --cem                # and the three-action search (about 1 min more)
 """
 
 from __future__ import annotations
@@ -46,11 +56,90 @@ def mean_return(env: gym.Env, theta: np.ndarray, seeds: range) -> float:
     return float(np.mean(returns))
 
 
+def _features(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """``(z_pos, z_vel, 1)`` over the space's ranges; shape (..., 3) for positions/velocities (...)."""
+    return np.stack([(position + 0.3) / 1.8, velocity / 0.14, np.ones_like(position)], axis=-1)
+
+
+def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Returns of ``argmax_a W_a . features`` per draw and start, by Gym's MountainCar-v0 equations.
+
+    :param weights: shape (n_draws, 3, 3), (action, feature)
+    :param starts: start positions, shape (n_starts,); every start has velocity 0, as in Gym
+    :return: shape (n_draws, n_starts)
+    """
+    position = np.tile(starts, (len(weights), 1))
+    velocity = np.zeros_like(position)
+    done = np.zeros(position.shape, dtype=bool)
+    returns = np.zeros(position.shape)
+    for _ in range(200):  # Gym's TimeLimit
+        z = _features(position.astype(np.float32).astype(np.float64), velocity.astype(np.float32).astype(np.float64))
+        action = np.einsum("daf,dsf->dsa", weights, z).argmax(axis=-1)
+        returns -= ~done
+        new_velocity = np.clip(velocity + (action - 1) * 0.001 - 0.0025 * np.cos(3 * position), -0.07, 0.07)
+        new_position = np.clip(position + new_velocity, -1.2, 0.6)
+        new_velocity = np.where((new_position <= -1.2) & (new_velocity < 0), 0.0, new_velocity)
+        position = np.where(done, position, new_position)
+        velocity = np.where(done, velocity, new_velocity)
+        done |= (position >= 0.5) & (velocity >= 0)
+    return returns
+
+
+def gym_return(env: gym.Env, weights: np.ndarray, seeds: range) -> tuple[float, list[float]]:
+    """Mean return (and the starts' returns) of ``argmax_a W_a . features`` in Gym's own env.
+
+    :param weights: shape (3, 3), (action, feature)
+    """
+    returns = []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            action = int(np.argmax(weights @ _features(np.float64(obs[0]), np.float64(obs[1]))))
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns)), returns
+
+
+def cem_search(env: gym.Env, n_starts: int, iterations: int, fresh: range) -> None:
+    """Print the three-action class's search and the prior-like draws' hit rate (see the module doc)."""
+    rng = np.random.default_rng(0)
+    check = rng.standard_normal((4, 3, 3))
+    for w in check:  # the copy of the dynamics must score like Gym's env, start for start
+        seeds = range(7000, 7005)
+        starts = np.array([env.reset(seed=s)[0][0] for s in seeds], dtype=np.float64)
+        assert simulated_returns(w[None], starts)[0].tolist() == gym_return(env, w, seeds)[1], "dynamics differ"
+    starts = rng.uniform(-0.6, -0.4, n_starts)
+    mean, std = np.zeros((3, 3)), np.ones((3, 3))
+    for it in range(iterations):
+        draws = mean + std * rng.standard_normal((200, 3, 3))
+        scores = simulated_returns(draws, starts).mean(axis=1)
+        elite = draws[np.argsort(scores)[-20:]]
+        mean, std = elite.mean(axis=0), elite.std(axis=0) + 0.02  # the floor keeps the search from collapsing
+        if (it + 1) % 10 == 0:
+            print(f"  cem iteration {it + 1}: best {scores.max():.1f}, elite mean {np.sort(scores)[-20:].mean():.1f}")
+    print(
+        f"  three-action affine, the search's mean W on {len(fresh)} fresh start states (Gym's env): "
+        f"{gym_return(env, mean, fresh)[0]:.1f}"
+    )
+    draws = rng.standard_normal((5000, 3, 3))
+    scores = simulated_returns(draws, rng.uniform(-0.6, -0.4, 30)).mean(axis=1)
+    print(
+        f"  5,000 draws W ~ N(0, 1): {(scores >= -110).sum()} reach -110 over 30 starts "
+        f"({(scores >= -115).sum()} reach -115), the best {scores.max():.1f}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--angles", type=int, default=37, help="grid points in angle over [-pi/2, pi/2]")
     parser.add_argument("--biases", type=int, default=25, help="grid points in bias over [-0.3, 0.3]")
     parser.add_argument("--episodes", type=int, default=30, help="start states per grid point, and again fresh")
+    parser.add_argument("--cem", action="store_true", help="also search the three-action affine class")
+    parser.add_argument("--cem-starts", type=int, default=60, help="start positions each search draw is scored on")
+    parser.add_argument("--cem-iterations", type=int, default=40)
     args = parser.parse_args()
     env = gym.make(ENV_ID)
     tuning, fresh = range(5000, 5000 + args.episodes), range(9000, 9000 + args.episodes)
@@ -66,6 +155,8 @@ def main() -> None:
         print(f"  angle {angle:+.3f}, bias {bias:+.3f}: {score:.1f} over the grid's start states")
     best = np.array([np.sin(scores[0][1]), np.cos(scores[0][1]), scores[0][2]])
     print(f"  the best grid point on {args.episodes} fresh start states: {mean_return(env, best, fresh):.1f}")
+    if args.cem:
+        cem_search(env, args.cem_starts, args.cem_iterations, range(9000, 9000 + max(args.episodes, 100)))
 
 
 if __name__ == "__main__":
