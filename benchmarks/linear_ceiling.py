@@ -17,10 +17,13 @@ cross-entropy method (200 draws per iteration, the best 20 refit a diagonal Gaus
 Gym's own env on a few draws before the search), then scores the search's mean ``W`` with Gym's env on
 fresh start states. It also counts how many of 5,000 draws of ``W ~ N(0, 1)`` (the prior's kind of
 draw) reach -110 over 30 start states. This is a policy search, done only to measure the class.
+``--q-fit`` asks whether fitting Q lands there: per action, the least-squares affine fit of the
+Monte-Carlo return-to-go of "push the way the car moves" (with epsilon-random actions), scored greedily
+on 100 simulated starts.
 
     python benchmarks/linear_ceiling.py                      # 37 angles x 25 biases, 30 + 30 episodes
     python benchmarks/linear_ceiling.py --angles 73 --biases 41 --episodes 100
-    python benchmarks/linear_ceiling.py --cem                # and the three-action search (about 1 min more)
+    python benchmarks/linear_ceiling.py --cem --q-fit        # and the three-action search (about 1 min more)
 """
 
 from __future__ import annotations
@@ -61,6 +64,14 @@ def _features(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     return np.stack([(position + 0.3) / 1.8, velocity / 0.14, np.ones_like(position)], axis=-1)
 
 
+def _step(position: np.ndarray, velocity: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One step of Gym's MountainCar-v0 equations, elementwise over arrays of any (equal) shape."""
+    velocity = np.clip(velocity + (action - 1) * 0.001 - 0.0025 * np.cos(3 * position), -0.07, 0.07)
+    position = np.clip(position + velocity, -1.2, 0.6)
+    velocity = np.where((position <= -1.2) & (velocity < 0), 0.0, velocity)  # the left wall stops the car
+    return position, velocity
+
+
 def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
     """Returns of ``argmax_a W_a . features`` per draw and start, by Gym's MountainCar-v0 equations.
 
@@ -76,9 +87,7 @@ def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
         z = _features(position.astype(np.float32).astype(np.float64), velocity.astype(np.float32).astype(np.float64))
         action = np.einsum("daf,dsf->dsa", weights, z).argmax(axis=-1)
         returns -= ~done
-        new_velocity = np.clip(velocity + (action - 1) * 0.001 - 0.0025 * np.cos(3 * position), -0.07, 0.07)
-        new_position = np.clip(position + new_velocity, -1.2, 0.6)
-        new_velocity = np.where((new_position <= -1.2) & (new_velocity < 0), 0.0, new_velocity)
+        new_position, new_velocity = _step(position, velocity, action)
         position = np.where(done, position, new_position)
         velocity = np.where(done, velocity, new_velocity)
         done |= (position >= 0.5) & (velocity >= 0)
@@ -132,6 +141,44 @@ def cem_search(env: gym.Env, n_starts: int, iterations: int, fresh: range) -> No
     )
 
 
+def q_fit(starts: np.ndarray, n_episodes: int = 200) -> None:
+    """Print the greedy score of the least-squares affine fit of Q to a good policy's own returns.
+
+    The best a one-component model's Q-learning could hope for: per action, regress the Monte-Carlo
+    return-to-go on ``(z_pos, z_vel, 1)`` over episodes of "push the way the car moves" with
+    epsilon-random actions, then score ``argmax_a`` of the fit.
+    """
+    rng = np.random.default_rng(1)
+    for gamma in (0.99, 1.0):
+        for eps in (0.1, 0.3, 0.6):
+            n_steps = 200
+            position = rng.uniform(-0.6, -0.4, n_episodes)
+            velocity = np.zeros(n_episodes)
+            done = np.zeros(n_episodes, dtype=bool)
+            states, actions, alive = [], [], []
+            for _ in range(n_steps):
+                greedy = np.where(velocity >= 0, 2, 0)
+                action = np.where(rng.random(n_episodes) < eps, rng.integers(0, 3, n_episodes), greedy)
+                states.append(_features(position, velocity))
+                actions.append(action)
+                alive.append(~done)
+                new_position, new_velocity = _step(position, velocity, action)
+                position, velocity = np.where(done, position, new_position), np.where(done, velocity, new_velocity)
+                done |= (position >= 0.5) & (velocity >= 0)
+            alive_t = np.array(alive)  # (n_steps, n_episodes)
+            to_go = np.cumsum(alive_t[::-1], axis=0)[::-1]  # steps left in the episode, this one included
+            value = -(1 - gamma**to_go) / (1 - gamma) if gamma < 1 else -to_go.astype(np.float64)
+            z, a, keep = np.array(states), np.array(actions), alive_t
+            weights = np.zeros((3, 3))
+            for act in range(3):
+                rows = keep & (a == act)
+                weights[act] = np.linalg.lstsq(z[rows], value[rows], rcond=None)[0]
+            score = simulated_returns(weights[None], starts).mean()
+            print(
+                f"  affine least-squares Q of 'push with the motion' (gamma {gamma}, epsilon {eps}): greedy {score:.1f}"
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--angles", type=int, default=37, help="grid points in angle over [-pi/2, pi/2]")
@@ -140,6 +187,7 @@ def main() -> None:
     parser.add_argument("--cem", action="store_true", help="also search the three-action affine class")
     parser.add_argument("--cem-starts", type=int, default=60, help="start positions each search draw is scored on")
     parser.add_argument("--cem-iterations", type=int, default=40)
+    parser.add_argument("--q-fit", action="store_true", help="also score the greedy policy of affine Q fits")
     args = parser.parse_args()
     env = gym.make(ENV_ID)
     tuning, fresh = range(5000, 5000 + args.episodes), range(9000, 9000 + args.episodes)
@@ -155,6 +203,8 @@ def main() -> None:
         print(f"  angle {angle:+.3f}, bias {bias:+.3f}: {score:.1f} over the grid's start states")
     best = np.array([np.sin(scores[0][1]), np.cos(scores[0][1]), scores[0][2]])
     print(f"  the best grid point on {args.episodes} fresh start states: {mean_return(env, best, fresh):.1f}")
+    if args.q_fit:
+        q_fit(np.random.default_rng(2).uniform(-0.6, -0.4, 100))
     if args.cem:
         cem_search(env, args.cem_starts, args.cem_iterations, range(9000, 9000 + max(args.episodes, 100)))
 
