@@ -301,7 +301,7 @@ class QIGMN(OffPolicyAlgorithm):
         self._held_action: np.ndarray | None = None
         self._held_steps: np.ndarray | None = None
         self.prior_scale = float(prior_scale)
-        self.prior_features = None if prior_features is None else [int(i) for i in prior_features]
+        self.prior_features = None if prior_features is None else tuple(int(i) for i in prior_features)
         self.prior_weights_: np.ndarray | None = None  # W of prior_scale, (n_actions, state_dim); None: off
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
@@ -414,6 +414,8 @@ class QIGMN(OffPolicyAlgorithm):
             self.igmn = self._build_estimator()
         self.replay_buffer.seed(self.seed)
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
+        if self.prior_features is not None:  # load() hands back SB3's JSON list: keep the tuple of __init__
+            self.prior_features = tuple(int(i) for i in self.prior_features)
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
@@ -429,7 +431,7 @@ class QIGMN(OffPolicyAlgorithm):
         if self.prior_features is not None:
             # Zeroed after the draw, so the RNG stream (and later draws) match the full prior's.
             unread = np.ones(self.policy.state_dim, dtype=bool)
-            unread[self.prior_features] = False
+            unread[list(self.prior_features)] = False  # a tuple would index dims, not entries
             weights[:, unread] = 0.0
         return weights
 

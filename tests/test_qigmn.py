@@ -637,7 +637,7 @@ def test_prior_features_zero_the_columns_the_prior_does_not_read(tmp_path: Path)
     np.testing.assert_array_equal(redrawn[:, :4], 0.0)
     model.save(tmp_path / "m")
     loaded = QIGMN.load(tmp_path / "m")
-    assert loaded.prior_features == [4, 5]
+    assert loaded.prior_features == (4, 5)
     np.testing.assert_array_equal(loaded.prior_weights_, redrawn)
 
 
