@@ -349,14 +349,11 @@ class QIGMN(OffPolicyAlgorithm):
         features = params["prior_features"]
         if features is not None:
             # Distinct non-negative ints; the upper bound needs the env (_check_prior_features).
-            # Without a prior scale there is no prior for them to select from.
             checks["prior_features"] = (
                 isinstance(features, (Sequence, np.ndarray))
                 and len(features) > 0
                 and all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= 0 for i in features)
                 and len(set(features)) == len(features)
-                and is_finite_real(params["prior_scale"])
-                and params["prior_scale"] > 0.0
             )
         restart = params["restart_episodes"]
         if restart is not None:
@@ -377,6 +374,11 @@ class QIGMN(OffPolicyAlgorithm):
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"invalid QIGMN hyperparameter {name}={params[name]!r}")
+        if features is not None and params["prior_scale"] == 0.0:
+            raise ValueError(
+                f"invalid QIGMN hyperparameter prior_features={features!r}: it selects the dims the prior "
+                "reads, and the prior is off (prior_scale=0); set prior_scale > 0"
+            )
         QIGMN._check_igmn_kwargs(params["igmn_kwargs"] or {})
 
     def _check_prior_features(self, features: Sequence[int] | None) -> None:

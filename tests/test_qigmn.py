@@ -720,7 +720,7 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"prior_scale": -1.0}, "prior_scale"),
         ({"prior_scale": float("nan")}, "prior_scale"),
         ({"prior_scale": "big"}, "prior_scale"),
-        ({"prior_features": [0], "prior_scale": 0.0}, "prior_features"),  # no prior to select from
+        ({"prior_features": [0], "prior_scale": 0.0}, r"prior_features=\[0\]: .*the prior is off"),
         ({"prior_features": [], "prior_scale": 10.0}, "prior_features"),
         ({"prior_features": [1, 1], "prior_scale": 10.0}, "prior_features"),
         ({"prior_features": [-1], "prior_scale": 10.0}, "prior_features"),
