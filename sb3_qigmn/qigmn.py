@@ -132,14 +132,14 @@ class QIGMN(OffPolicyAlgorithm):
     :param restart_episodes: beyond the paper: when this many training episodes in a row end with the
         model not frozen, the estimator is discarded and a new one is built (exploration keeps its
         schedule; the episode just ended is learned into the new one, unless ``restart_learns_episode``
-        is False). A frozen episode resets the
-        count. Needs ``freeze_threshold``. None (default): never restart.
+        is False). A frozen episode resets the count. Needs ``freeze_threshold``. None (default):
+        never restart.
     :param restart_learns_episode: beyond the paper: whether the model built at a restart learns
         the stacks under way (the episode that ended the old model) before it acts. True (default,
         the CartPole configs): it does. False: they are dropped, so a new model plays its prior
-        alone and is frozen, if it is, on the policy that scored. On Acrobot a goal-reaching episode
-        learned into a new model with another prior made its first episode fail nine times in ten
-        (docs/tuning.md, the sixteenth sweep).
+        alone and is frozen, if it is, on the policy that scored. On Acrobot, after a goal-reaching
+        episode learned into it, a new model's first episode reached the goal 11% of the time,
+        against 50% after a failed one (docs/tuning.md, the sixteenth sweep).
     :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
     :param q_clip: ``(low, high)`` bounds for the Q-learning targets, e.g.
         ``(r_min / (1 - gamma), r_max / (1 - gamma))``: guards against the
@@ -166,9 +166,10 @@ class QIGMN(OffPolicyAlgorithm):
         with the prior every new model starts as a different random linear policy. 0 (default): off.
     :param prior_features: beyond the paper: indices into the flattened observation that the
         prior reads; ``W``'s other columns are zero (drawn, then zeroed, so the chosen columns get
-        the same draws as the full prior). A hand choice of features: on Acrobot, the two joint
-        velocities (4, 5) make every new model a "torque with the swing" policy of random sign and
-        weights (docs/tuning.md). Needs ``prior_scale > 0``. None (default): every dim.
+        the same draws as the full prior). A hand choice of features: on Acrobot, the first joint's
+        velocity (dim 4) makes every new model a bang-bang policy on the sign of the swing, with a
+        random order of the three torques (docs/tuning.md, the sixteenth sweep). Needs
+        ``prior_scale > 0``. None (default): every dim.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``covariance_update``,
         ``min_shrink``, ``variance_floor``, ``merge_threshold`` (applied after every stack), and
         ``missing_covariance`` / ``covariance_rate``, which default here to ``"impute"`` /
