@@ -29,6 +29,7 @@ on 100 simulated starts.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable, Iterator
 
 import gymnasium as gym
 import numpy as np
@@ -38,6 +39,20 @@ from sb3_qigmn.evaluation import SOLVE_THRESHOLDS
 ENV_ID = "MountainCar-v0"
 
 
+def gym_returns(env: gym.Env, act: Callable[[np.ndarray], int], seeds: range) -> list[float]:
+    """The return of one episode of ``act`` (observation (2,) to action) per reset seed, in Gym's env."""
+    returns = []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(act(obs))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return returns
+
+
 def mean_return(env: gym.Env, theta: np.ndarray, seeds: range) -> float:
     """Mean return of the policy ``theta = (w_pos, w_vel, bias)`` over one episode per reset seed.
 
@@ -45,18 +60,12 @@ def mean_return(env: gym.Env, theta: np.ndarray, seeds: range) -> float:
     """
     low, high = env.observation_space.low.astype(np.float64), env.observation_space.high.astype(np.float64)
     centre, scale = (low + high) / 2, high - low
-    returns = []
-    for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            z = (obs - centre) / scale
-            action = 2 if theta[0] * z[0] + theta[1] * z[1] + theta[2] > 0 else 0
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return float(np.mean(returns))
+
+    def act(obs: np.ndarray) -> int:
+        z = (obs - centre) / scale
+        return 2 if theta[0] * z[0] + theta[1] * z[1] + theta[2] > 0 else 0
+
+    return float(np.mean(gym_returns(env, act, seeds)))
 
 
 def _features(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
@@ -72,6 +81,26 @@ def _step(position: np.ndarray, velocity: np.ndarray, action: np.ndarray) -> tup
     return position, velocity
 
 
+Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _simulate(policy: Policy, start: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Run episodes side by side from positions ``start`` (any shape; velocity 0, as in Gym).
+
+    Yields ``(position, velocity, action, alive)`` for each of Gym's 200 steps (its TimeLimit), each of
+    ``start``'s shape; ``alive`` is False once an episode has reached the goal, and its car stays put.
+    """
+    position, velocity = start, np.zeros_like(start)
+    done = np.zeros(start.shape, dtype=bool)
+    for _ in range(200):
+        action = policy(position, velocity)
+        yield position, velocity, action, ~done
+        new_position, new_velocity = _step(position, velocity, action)
+        position = np.where(done, position, new_position)
+        velocity = np.where(done, velocity, new_velocity)
+        done |= (position >= 0.5) & (velocity >= 0)
+
+
 def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
     """Returns of ``argmax_a W_a . features`` per draw and start, by Gym's MountainCar-v0 equations.
 
@@ -79,18 +108,15 @@ def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
     :param starts: start positions, shape (n_starts,); every start has velocity 0, as in Gym
     :return: shape (n_draws, n_starts)
     """
-    position = np.tile(starts, (len(weights), 1))
-    velocity = np.zeros_like(position)
-    done = np.zeros(position.shape, dtype=bool)
-    returns = np.zeros(position.shape)
-    for _ in range(200):  # Gym's TimeLimit
+
+    def greedy(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        # Gym hands the policy float32 observations: round as it does, so the copy matches step for step.
         z = _features(position.astype(np.float32).astype(np.float64), velocity.astype(np.float32).astype(np.float64))
-        action = np.einsum("daf,dsf->dsa", weights, z).argmax(axis=-1)
-        returns -= ~done
-        new_position, new_velocity = _step(position, velocity, action)
-        position = np.where(done, position, new_position)
-        velocity = np.where(done, velocity, new_velocity)
-        done |= (position >= 0.5) & (velocity >= 0)
+        return np.einsum("daf,dsf->dsa", weights, z).argmax(axis=-1)
+
+    returns = np.zeros((len(weights), len(starts)))
+    for _, _, _, alive in _simulate(greedy, np.tile(starts, (len(weights), 1))):
+        returns -= alive
     return returns
 
 
@@ -99,16 +125,9 @@ def gym_return(env: gym.Env, weights: np.ndarray, seeds: range) -> tuple[float, 
 
     :param weights: shape (3, 3), (action, feature)
     """
-    returns = []
-    for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        total, done = 0.0, False
-        while not done:
-            action = int(np.argmax(weights @ _features(np.float64(obs[0]), np.float64(obs[1]))))
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
+    returns = gym_returns(
+        env, lambda obs: int(np.argmax(weights @ _features(np.float64(obs[0]), np.float64(obs[1])))), seeds
+    )
     return float(np.mean(returns)), returns
 
 
@@ -151,27 +170,23 @@ def q_fit(starts: np.ndarray, n_episodes: int = 200) -> None:
     rng = np.random.default_rng(1)
     for gamma in (0.99, 1.0):
         for eps in (0.1, 0.3, 0.6):
-            n_steps = 200
-            position = rng.uniform(-0.6, -0.4, n_episodes)
-            velocity = np.zeros(n_episodes)
-            done = np.zeros(n_episodes, dtype=bool)
+
+            def behaviour(position: np.ndarray, velocity: np.ndarray, eps: float = eps) -> np.ndarray:
+                greedy = np.where(velocity >= 0, 2, 0)  # push the way the car moves
+                return np.where(rng.random(n_episodes) < eps, rng.integers(0, 3, n_episodes), greedy)
+
             states, actions, alive = [], [], []
-            for _ in range(n_steps):
-                greedy = np.where(velocity >= 0, 2, 0)
-                action = np.where(rng.random(n_episodes) < eps, rng.integers(0, 3, n_episodes), greedy)
+            for position, velocity, action, alive_now in _simulate(behaviour, rng.uniform(-0.6, -0.4, n_episodes)):
                 states.append(_features(position, velocity))
                 actions.append(action)
-                alive.append(~done)
-                new_position, new_velocity = _step(position, velocity, action)
-                position, velocity = np.where(done, position, new_position), np.where(done, velocity, new_velocity)
-                done |= (position >= 0.5) & (velocity >= 0)
-            alive_t = np.array(alive)  # (n_steps, n_episodes)
+                alive.append(alive_now)
+            alive_t = np.array(alive)  # (200, n_episodes)
             to_go = np.cumsum(alive_t[::-1], axis=0)[::-1]  # steps left in the episode, this one included
             value = -(1 - gamma**to_go) / (1 - gamma) if gamma < 1 else -to_go.astype(np.float64)
-            z, a, keep = np.array(states), np.array(actions), alive_t
+            z, a = np.array(states), np.array(actions)
             weights = np.zeros((3, 3))
             for act in range(3):
-                rows = keep & (a == act)
+                rows = alive_t & (a == act)
                 weights[act] = np.linalg.lstsq(z[rows], value[rows], rcond=None)[0]
             score = simulated_returns(weights[None], starts).mean()
             print(
