@@ -19,11 +19,14 @@ fresh start states. It also counts how many of 5,000 draws of ``W ~ N(0, 1)`` (t
 draw) reach -110 over 30 start states. This is a policy search, done only to measure the class.
 ``--q-fit`` asks whether fitting Q lands there: per action, the least-squares affine fit of the
 Monte-Carlo return-to-go of "push the way the car moves" (with epsilon-random actions), scored greedily
-on 100 simulated starts.
+on 100 simulated starts. ``--hill-climb`` asks whether a search that learns across training episodes
+could get there in time: 40 online (1+1) hill climbs over the same class, 300 episodes each, every
+episode counted in Gym's 100-episode window as it would be in training.
 
     python benchmarks/linear_ceiling.py                      # 37 angles x 25 biases, 30 + 30 episodes
     python benchmarks/linear_ceiling.py --angles 73 --biases 41 --episodes 100
     python benchmarks/linear_ceiling.py --cem --q-fit        # and the three-action search (about 1 min more)
+    python benchmarks/linear_ceiling.py --hill-climb         # and the online search (about 20 s more)
 """
 
 from __future__ import annotations
@@ -105,7 +108,8 @@ def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
     """Returns of ``argmax_a W_a . features`` per draw and start, by Gym's MountainCar-v0 equations.
 
     :param weights: shape (n_draws, 3, 3), (action, feature)
-    :param starts: start positions, shape (n_starts,); every start has velocity 0, as in Gym
+    :param starts: start positions, shape (n_starts,) shared by every draw, or (n_draws, n_starts) per draw;
+        every start has velocity 0, as in Gym
     :return: shape (n_draws, n_starts)
     """
 
@@ -115,7 +119,7 @@ def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
         return np.einsum("daf,dsf->dsa", weights, z).argmax(axis=-1)
 
     returns = np.zeros((len(weights), len(starts)))
-    for _, _, _, alive in _simulate(greedy, np.tile(starts, (len(weights), 1))):
+    for _, _, _, alive in _simulate(greedy, np.broadcast_to(starts, (len(weights), starts.shape[-1]))):
         returns -= alive
     return returns
 
@@ -131,14 +135,18 @@ def gym_return(env: gym.Env, weights: np.ndarray, seeds: range) -> tuple[float, 
     return float(np.mean(returns)), returns
 
 
-def cem_search(env: gym.Env, n_starts: int, iterations: int, fresh: range) -> None:
-    """Print the three-action class's search and the prior-like draws' hit rate (see the module doc)."""
-    rng = np.random.default_rng(0)
-    check = rng.standard_normal((4, 3, 3))
-    for w in check:  # the copy of the dynamics must score like Gym's env, start for start
+def check_dynamics(env: gym.Env, rng: np.random.Generator) -> None:
+    """Assert that the vectorized copy of the dynamics scores 4 random ``W`` like Gym's env, start for start."""
+    for w in rng.standard_normal((4, 3, 3)):
         seeds = range(7000, 7005)
         starts = np.array([env.reset(seed=s)[0][0] for s in seeds], dtype=np.float64)
         assert simulated_returns(w[None], starts)[0].tolist() == gym_return(env, w, seeds)[1], "dynamics differ"
+
+
+def cem_search(env: gym.Env, n_starts: int, iterations: int, fresh: range) -> None:
+    """Print the three-action class's search and the prior-like draws' hit rate (see the module doc)."""
+    rng = np.random.default_rng(0)
+    check_dynamics(env, rng)
     starts = rng.uniform(-0.6, -0.4, n_starts)
     mean, std = np.zeros((3, 3)), np.ones((3, 3))
     for it in range(iterations):
@@ -194,6 +202,39 @@ def q_fit(starts: np.ndarray, n_episodes: int = 200) -> None:
             )
 
 
+def hill_climb(env: gym.Env, n_runs: int = 40, n_episodes: int = 300) -> None:
+    """Print how an online (1+1) hill climb over the three-action affine class fares in 300 episodes.
+
+    The policy search that the one-episode tries would become if each try perturbed the best ``W`` so
+    far instead of drawing a fresh one: each run starts from ``W ~ N(0, 1)``, plays every candidate
+    ``W + sigma N(0, 1)`` for ``k`` training episodes (a fresh start each, as in training), and keeps it
+    if its mean is at least the incumbent's (ties kept, so the search can walk the -200 plateau). Every
+    episode counts towards Gym's 100-episode window, as it would in training.
+    """
+    rng = np.random.default_rng(3)
+    check_dynamics(env, rng)
+    for sigma in (0.1, 0.3, 1.0):
+        for k in (1, 5):
+            best = rng.standard_normal((n_runs, 3, 3))
+            candidate, score = best.copy(), np.full(n_runs, -np.inf)
+            returns = np.zeros((n_runs, n_episodes))
+            for episode in range(n_episodes):
+                starts = rng.uniform(-0.6, -0.4, (n_runs, 1))
+                returns[:, episode] = simulated_returns(candidate, starts)[:, 0]
+                if (episode + 1) % k:
+                    continue
+                mean = returns[:, episode + 1 - k : episode + 1].mean(axis=1)
+                keep = mean >= score
+                best[keep], score[keep] = candidate[keep], mean[keep]
+                candidate = best + sigma * rng.standard_normal(best.shape)
+            windows = np.stack([np.convolve(r, np.ones(100) / 100, "valid") for r in returns])
+            print(
+                f"  hill climb, sigma {sigma}, {k} episode(s) per candidate: {(windows.max(axis=1) >= -110).sum()}/"
+                f"{n_runs} runs reach a 100-episode mean of -110 within {n_episodes} episodes; the best window "
+                f"{windows.max():.1f}, last-100 mean {returns[:, -100:].mean():.1f}"
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--angles", type=int, default=37, help="grid points in angle over [-pi/2, pi/2]")
@@ -203,6 +244,7 @@ def main() -> None:
     parser.add_argument("--cem-starts", type=int, default=60, help="start positions each search draw is scored on")
     parser.add_argument("--cem-iterations", type=int, default=40)
     parser.add_argument("--q-fit", action="store_true", help="also score the greedy policy of affine Q fits")
+    parser.add_argument("--hill-climb", action="store_true", help="also run an online hill climb over that class")
     args = parser.parse_args()
     env = gym.make(ENV_ID)
     tuning, fresh = range(5000, 5000 + args.episodes), range(9000, 9000 + args.episodes)
@@ -222,6 +264,8 @@ def main() -> None:
         q_fit(np.random.default_rng(2).uniform(-0.6, -0.4, 100))
     if args.cem:
         cem_search(env, args.cem_starts, args.cem_iterations, range(9000, 9000 + max(args.episodes, 100)))
+    if args.hill_climb:
+        hill_climb(env)
 
 
 if __name__ == "__main__":
