@@ -35,9 +35,6 @@ def convert_qigmn_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     hyperparams = dict(sampled_params)
     if "one_minus_gamma" in hyperparams:
         hyperparams["gamma"] = 1.0 - hyperparams.pop("one_minus_gamma")
-    igmn_kwargs = {key: hyperparams.pop(key) for key in ("covariance_update", "min_shrink") if key in hyperparams}
-    if igmn_kwargs:
-        hyperparams["igmn_kwargs"] = igmn_kwargs
     return hyperparams
 
 
@@ -46,12 +43,25 @@ def sample_qigmn_params(
 ) -> dict[str, Any]:
     """Optuna search space of Q-IGMN (``HYPERPARAMS_SAMPLER`` entry).
 
-    The paper names beta (its tau) and sigma_ini (our delta) as the sensitive
-    ones; the ranges below cover its reported settings.
+    The zoo's objective merges the draw over the env's config with ``dict.update``, so each key drawn
+    here replaces the config's value and every other key keeps it. Hence:
+
+    - only top-level QIGMN arguments are drawn, never ``igmn_kwargs``: a drawn dict would replace the
+      config's whole ``igmn_kwargs`` (every shipped config sets ``missing_covariance`` and
+      ``covariance_rate`` there), so each trial would tune a different model from the one it reports;
+    - each drawn value is valid whatever the config holds: ``prior_scale`` stays above 0 because a
+      config with ``prior_features`` rejects an off prior, and the rules that need ``freeze_threshold``
+      (``restart_episodes``, ``unfreeze_*``) and the env-specific ones (``q_init``, ``q_clip``,
+      ``prior_features``) are left to the config.
+
+    The paper names beta (its tau) and sigma_ini (our delta) as the sensitive ones; the ranges cover
+    its reported settings. ``prior_scale``, ``freeze_window`` and ``max_components`` are the levers
+    beyond the paper that the shipped configs rest on (docs/tuning.md).
     """
     params: dict[str, Any] = {
         "one_minus_gamma": trial.suggest_float("one_minus_gamma", 1e-3, 0.1, log=True),
         "learning_rate": trial.suggest_float("learning_rate", 0.01, 0.9, log=True),
+        "separate_q_rate": trial.suggest_categorical("separate_q_rate", [True, False]),
         "beta": trial.suggest_float("beta", 1e-4, 0.5, log=True),
         "delta": trial.suggest_float("delta", 0.02, 2.0, log=True),
         "q_std_ini": trial.suggest_float("q_std_ini", 0.1, 300.0, log=True),
@@ -59,7 +69,9 @@ def sample_qigmn_params(
         "exploration_final_eps": trial.suggest_float("exploration_final_eps", 0.0, 0.1),
         "exploration_fraction": trial.suggest_float("exploration_fraction", 0.01, 0.5),
         "novelty": trial.suggest_categorical("novelty", ["all", "state"]),
-        "covariance_update": trial.suggest_categorical("covariance_update", ["igmn", "exact"]),
+        "prior_scale": trial.suggest_float("prior_scale", 1.0, 100.0, log=True),
+        "freeze_window": trial.suggest_int("freeze_window", 1, 5),
+        "max_components": trial.suggest_categorical("max_components", [1, None]),
     }
     trial.set_user_attr("gamma", 1.0 - params["one_minus_gamma"])
     return convert_qigmn_params(params)

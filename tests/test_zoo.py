@@ -155,28 +155,41 @@ def test_optimize_with_shared_storage(tmp_path: Path, monkeypatch: pytest.Monkey
     assert len(study.trials) == 2 and all(t.state.name == "COMPLETE" for t in study.trials)
 
 
-def test_sampler_output_builds_a_model() -> None:
+@pytest.mark.parametrize("env_id", ["CartPole-v0", "CartPole-v1", "MountainCar-v0", "Acrobot-v1"])
+def test_sampled_trials_keep_the_config_and_build_a_model(env_id: str, tmp_path: Path) -> None:
+    """Merged over each shipped config the way the zoo's objective merges them (``kwargs.update``), the
+    sampler's draws build a valid model (the zoo builds it outside its pruning ``try``, so an invalid
+    draw would stop the whole study) and leave the config's ``igmn_kwargs`` as they are."""
     import optuna
+    from rl_zoo3.exp_manager import ExperimentManager
 
-    trial = optuna.trial.FixedTrial(
-        {
-            "one_minus_gamma": 0.01,
-            "learning_rate": 0.05,
-            "beta": 0.01,
-            "delta": 0.3,
-            "q_std_ini": 20.0,
-            "exploration_initial_eps": 0.1,
-            "exploration_final_eps": 0.0,
-            "exploration_fraction": 0.1,
-            "novelty": "state",
-            "covariance_update": "exact",
-            "q_init": 10.0,
-            "buffer_size": 500,
-        }
+    register()
+    exp = ExperimentManager(
+        Namespace(),
+        "qigmn",
+        env_id,
+        str(tmp_path),
+        eval_freq=-1,
+        seed=0,
+        verbose=0,
+        config=str(DEFAULT_CONFIG),
+        optimize_hyperparameters=True,
     )
-    params = sample_qigmn_params(trial, 2, 1, {})
-    assert params["gamma"] == pytest.approx(0.99) and params["igmn_kwargs"]["covariance_update"] == "exact"
-    QIGMN("CartPole-v1", **params).learn(200)
+    assert exp.setup_experiment() is None  # the zoo's optimize route: hyperparameters read, no model yet
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
+    for n in range(8):
+        trial = study.ask()
+        sampled = sample_qigmn_params(trial, 2, 1, {})
+        kwargs = exp._hyperparams.copy()
+        kwargs.update(sampled)
+        model = QIGMN(env=exp.create_envs(1, no_log=True), seed=n, **kwargs)
+        assert model.igmn_kwargs == CONFIG[env_id]["igmn_kwargs"]
+        assert model.gamma == pytest.approx(1.0 - trial.params["one_minus_gamma"])
+        for key in set(sampled) - {"gamma", "learning_rate"}:
+            assert getattr(model, key) == sampled[key], key
+        if n == 0:
+            model.learn(300)
+        model.env.close()
     assert convert_qigmn_params({"one_minus_gamma": 0.02})["gamma"] == pytest.approx(0.98)
 
 
