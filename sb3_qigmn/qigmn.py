@@ -417,8 +417,11 @@ class QIGMN(OffPolicyAlgorithm):
             self.igmn = self._build_estimator()
         self.replay_buffer.seed(self.seed)
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
-        if self.prior_features is not None:  # load() hands back SB3's JSON list: keep the tuple of __init__
+        # load() hands back SB3's JSON lists: keep the tuples of __init__ (a saved model equals its load).
+        if self.prior_features is not None:
             self.prior_features = tuple(int(i) for i in self.prior_features)
+        if self.q_clip is not None:
+            self.q_clip = (float(self.q_clip[0]), float(self.q_clip[1]))
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )

@@ -326,6 +326,11 @@ def test_load_without_env_can_predict(tmp_path: Path) -> None:
     assert loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]
 
 
+def test_load_gives_back_the_q_clip_tuple(tmp_path: Path) -> None:
+    QIGMN("CartPole-v1", seed=0, q_clip=[0, 100]).save(tmp_path / "m")  # SB3 stores it as a JSON list
+    assert QIGMN.load(tmp_path / "m.zip").q_clip == (0.0, 100.0)
+
+
 # ---------------------------------------------------------------------------
 # Logging
 # ---------------------------------------------------------------------------
