@@ -102,6 +102,10 @@ def test_precision_and_log_det_match_explicit_recursion(name: str, missing: bool
         [np.empty(0)],
     ],
 )
+# The fast path's one sum may overflow (or meet inf - inf) by design, and numpy warns when it does; an
+# np.errstate around it would cost microseconds on every step, so the warning is expected here.
+@pytest.mark.filterwarnings("ignore:overflow encountered in reduce:RuntimeWarning")
+@pytest.mark.filterwarnings("ignore:invalid value encountered in reduce:RuntimeWarning")
 def test_all_finite_matches_isfinite(arrays: list[np.ndarray]) -> None:
     assert all_finite(*arrays) == all(np.isfinite(a).all() for a in arrays)
 
