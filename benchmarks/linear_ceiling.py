@@ -6,8 +6,9 @@ conditional), so on MountainCar-v0 they can at best find the best affine policy.
 that ceiling, with no learning at all: over the space-normalized state ``z = (s - centre) / range``,
 the two-action policy "push right if ``sin(angle) z_pos + cos(angle) z_vel + bias > 0``, else push
 left" (angle 0, bias 0 is "push the way the car moves"), on a grid of angles and biases, each scored
-by its mean return over the same ``--episodes`` start states; then the best grid point again on as many
-fresh start states, which is its unbiased score. Gym's threshold is a 100-episode mean of -110.
+by its mean return over the same ``--episodes`` start states; then the best grid point again on
+``--fresh-episodes`` (1,000) fresh start states, which is its unbiased score. Gym's threshold is a
+100-episode mean of -110.
 
 The two-action grid misses what a one-component model's greedy policy can also do: the argmax of three
 affine Q-values (one per action) cuts the state plane into three convex regions, one of them coasting.
@@ -19,14 +20,16 @@ fresh start states. It also counts how many of 5,000 draws of ``W ~ N(0, 1)`` (t
 draw) reach -110 over 30 start states. This is a policy search, done only to measure the class.
 ``--q-fit`` asks whether fitting Q lands there: per action, the least-squares affine fit of the
 Monte-Carlo return-to-go of "push the way the car moves" (with epsilon-random actions), scored greedily
-on 100 simulated starts. ``--hill-climb`` asks whether a search that learns across training episodes
+on 1,000 simulated starts. ``--hill-climb`` asks whether a search that learns across training episodes
 could get there in time: 40 online (1+1) hill climbs over the same class, 300 episodes each, every
-episode counted in Gym's 100-episode window as it would be in training.
+episode counted in Gym's 100-episode window as it would be in training. ``--prior-features`` counts how
+often a random prior ``W ~ N(0, 1)`` solves on its own over other feature maps than ``--cem``'s.
 
-    python benchmarks/linear_ceiling.py                      # 37 angles x 25 biases, 30 + 30 episodes
+    python benchmarks/linear_ceiling.py                      # 37 angles x 25 biases, 30 + 1,000 episodes
     python benchmarks/linear_ceiling.py --angles 73 --biases 41 --episodes 100
     python benchmarks/linear_ceiling.py --cem --q-fit        # and the three-action search (about 1 min more)
     python benchmarks/linear_ceiling.py --hill-climb         # and the online search (about 20 s more)
+    python benchmarks/linear_ceiling.py --prior-features     # and random priors over other features (20 s)
 """
 
 from __future__ import annotations
@@ -104,18 +107,22 @@ def _simulate(policy: Policy, start: np.ndarray) -> Iterator[tuple[np.ndarray, n
         done |= (position >= 0.5) & (velocity >= 0)
 
 
-def simulated_returns(weights: np.ndarray, starts: np.ndarray) -> np.ndarray:
+Features = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def simulated_returns(weights: np.ndarray, starts: np.ndarray, features: Features = _features) -> np.ndarray:
     """Returns of ``argmax_a W_a . features`` per draw and start, by Gym's MountainCar-v0 equations.
 
-    :param weights: shape (n_draws, 3, 3), (action, feature)
+    :param weights: shape (n_draws, 3, n_features), (action, feature)
     :param starts: start positions, shape (n_starts,) shared by every draw, or (n_draws, n_starts) per draw;
         every start has velocity 0, as in Gym
+    :param features: (positions, velocities) of any shape -> features, that shape plus (n_features,)
     :return: shape (n_draws, n_starts)
     """
 
     def greedy(position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
         # Gym hands the policy float32 observations: round as it does, so the copy matches step for step.
-        z = _features(position.astype(np.float32).astype(np.float64), velocity.astype(np.float32).astype(np.float64))
+        z = features(position.astype(np.float32).astype(np.float64), velocity.astype(np.float32).astype(np.float64))
         return np.einsum("daf,dsf->dsa", weights, z).argmax(axis=-1)
 
     returns = np.zeros((len(weights), len(starts)))
@@ -202,6 +209,38 @@ def q_fit(starts: np.ndarray, n_episodes: int = 200) -> None:
             )
 
 
+PRIOR_FEATURES: dict[str, Features] = {
+    "raw (position)": lambda p, v: p[..., None],
+    "raw (velocity)": lambda p, v: v[..., None],
+    "raw (position, velocity), the prior over the whole observation": lambda p, v: np.stack([p, v], -1),
+    "raw (position, velocity, 1)": lambda p, v: np.stack([p, v, np.ones_like(p)], -1),
+    "space-normalized (z_pos, z_vel)": lambda p, v: _features(p, v)[..., :2],
+    "space-normalized (z_pos, z_vel, 1), the --cem class": _features,
+    # Centred on the valley floor (pos = -pi/6, where the hill's slope is 0), each dim over its half-range:
+    # the physics' own origin, picked by hand, as prior_features picks Acrobot's dim.
+    "valley-centred (pos + pi/6, vel / 0.07)": lambda p, v: np.stack([p + np.pi / 6, v / 0.07], -1),
+}
+
+
+def prior_hit_rates(n_draws: int = 3000) -> None:
+    """Print, per feature map, how many of ``n_draws`` random priors ``W ~ N(0, 1)`` solve on their own.
+
+    The one-episode tries can only find what the prior draws: ``argmax_a W_a . features``, scored on 30
+    start states, without learning. Reaching the issue's median of 10 episodes would need several
+    percent of draws at -110.
+    """
+    rng = np.random.default_rng(4)
+    starts = rng.uniform(-0.6, -0.4, 30)
+    for name, features in PRIOR_FEATURES.items():
+        n_features = features(np.zeros(1), np.zeros(1)).shape[-1]
+        scores = simulated_returns(rng.standard_normal((n_draws, 3, n_features)), starts, features).mean(axis=1)
+        print(
+            f"  prior over {name}: {(scores >= -110).sum()}/{n_draws} draws reach -110 over 30 starts, "
+            f"{(scores >= -115).sum()} reach -115, {(scores > -200).sum()} reach the goal from some start; "
+            f"the best {scores.max():.1f}"
+        )
+
+
 def hill_climb(env: gym.Env, n_runs: int = 40, n_episodes: int = 300) -> None:
     """Print how an online (1+1) hill climb over the three-action affine class fares in 300 episodes.
 
@@ -239,15 +278,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--angles", type=int, default=37, help="grid points in angle over [-pi/2, pi/2]")
     parser.add_argument("--biases", type=int, default=25, help="grid points in bias over [-0.3, 0.3]")
-    parser.add_argument("--episodes", type=int, default=30, help="start states per grid point, and again fresh")
+    parser.add_argument("--episodes", type=int, default=30, help="start states each grid point is scored on")
+    # 30 starts were the fresh score too until a later check: "push the way the car moves" scored -116.8 on
+    # seeds 9000-9029 and -131.2 on 1,000 (a return's spread over starts is 12-25), so every score that is
+    # reported as a policy's own is taken over 1,000 fresh starts.
+    parser.add_argument("--fresh-episodes", type=int, default=1000, help="fresh start states for reported scores")
     parser.add_argument("--cem", action="store_true", help="also search the three-action affine class")
     parser.add_argument("--cem-starts", type=int, default=60, help="start positions each search draw is scored on")
     parser.add_argument("--cem-iterations", type=int, default=40)
     parser.add_argument("--q-fit", action="store_true", help="also score the greedy policy of affine Q fits")
     parser.add_argument("--hill-climb", action="store_true", help="also run an online hill climb over that class")
+    parser.add_argument("--prior-features", action="store_true", help="also count random priors that solve")
     args = parser.parse_args()
     env = gym.make(ENV_ID)
-    tuning, fresh = range(5000, 5000 + args.episodes), range(9000, 9000 + args.episodes)
+    tuning, fresh = range(5000, 5000 + args.episodes), range(9000, 9000 + args.fresh_episodes)
     scores = []
     for angle in np.linspace(-np.pi / 2, np.pi / 2, args.angles):
         for bias in np.linspace(-0.3, 0.3, args.biases):
@@ -255,17 +299,20 @@ def main() -> None:
             scores.append((mean_return(env, theta, tuning), angle, bias))
     scores.sort(reverse=True)
     print(f"{ENV_ID}, threshold {SOLVE_THRESHOLDS[ENV_ID]}: {len(scores)} affine two-action policies")
-    print(f"  'push the way the car moves' (angle 0, bias 0): {mean_return(env, np.array([0.0, 1.0, 0.0]), fresh):.1f}")
+    pump = mean_return(env, np.array([0.0, 1.0, 0.0]), fresh)
+    print(f"  'push the way the car moves' (angle 0, bias 0) on {len(fresh)} fresh start states: {pump:.1f}")
     for score, angle, bias in scores[:5]:
         print(f"  angle {angle:+.3f}, bias {bias:+.3f}: {score:.1f} over the grid's start states")
     best = np.array([np.sin(scores[0][1]), np.cos(scores[0][1]), scores[0][2]])
-    print(f"  the best grid point on {args.episodes} fresh start states: {mean_return(env, best, fresh):.1f}")
+    print(f"  the best grid point on {len(fresh)} fresh start states: {mean_return(env, best, fresh):.1f}")
     if args.q_fit:
-        q_fit(np.random.default_rng(2).uniform(-0.6, -0.4, 100))
+        q_fit(np.random.default_rng(2).uniform(-0.6, -0.4, 1000))
     if args.cem:
-        cem_search(env, args.cem_starts, args.cem_iterations, range(9000, 9000 + max(args.episodes, 100)))
+        cem_search(env, args.cem_starts, args.cem_iterations, fresh)
     if args.hill_climb:
         hill_climb(env)
+    if args.prior_features:
+        prior_hit_rates()
 
 
 if __name__ == "__main__":
