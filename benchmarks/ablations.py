@@ -5,7 +5,7 @@ hyperparameter changed, trained through rl_zoo3's ExperimentManager exactly as
 in ``benchmarks/episodes_to_solve.py`` (same recorder, same censoring) on seeds
 disjoint from the tuning and the reporting seeds (default 200-209).
 
-    python benchmarks/ablations.py --env CartPole-v1 --seeds 200-209 --workers 2
+    python benchmarks/ablations.py --envs CartPole-v1 Acrobot-v1 --seeds 200-209 --max-episodes 200 --workers 2
     python benchmarks/ablations.py --report-only
 
 Writes ``docs/ablations.md``; per-run records go to ``benchmarks/results/ablations/``.
@@ -53,9 +53,12 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     # No freeze means nothing to unfreeze or to count restarts by (QIGMN refuses both without a freeze).
     "no-freeze": (
         "no freeze-on-threshold",
-        {"freeze_threshold": None, "unfreeze_threshold": None, "restart_episodes": None},
+        {"freeze_threshold": None, "unfreeze_threshold": None, "unfreeze_margin": None, "restart_episodes": None},
     ),
-    "no-unfreeze": ("a freeze is final (paper): no unfreeze_threshold", {"unfreeze_threshold": None}),
+    "no-unfreeze": (
+        "a freeze is final (paper): no unfreeze_threshold or unfreeze_margin",
+        {"unfreeze_threshold": None, "unfreeze_margin": None},
+    ),
     "no-restart": ("no restart of the estimator after episodes unfrozen", {"restart_episodes": None}),
     "novelty-all": ("novelty test on all observed dims (paper)", {"novelty": "all"}),
     "posterior-all": ("update posteriors from all observed dims (paper)", {"posterior": "all"}),
@@ -101,7 +104,14 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     ),
     # The config's single Gaussian (Q linear in the state per action, the paper's one-component case).
     "many-components": ("no cap on the number of components (the config has one)", {"max_components": None}),
-    "no-prior": ("no randomized prior function (prior_scale 0)", {"prior_scale": 0.0}),
+    # prior_features goes with the prior: QIGMN refuses dims to read when there is no prior.
+    "no-prior": ("no randomized prior function (prior_scale 0)", {"prior_scale": 0.0, "prior_features": None}),
+    # The Acrobot config's two levers beyond the paper (docs/tuning.md, sixteenth sweep).
+    "prior-all-dims": ("the prior reads every observation dim (no prior_features)", {"prior_features": None}),
+    "restart-learns": (
+        "a new model learns the old one's last episode (restart_learns_episode on)",
+        {"restart_learns_episode": True},
+    ),
     # The CartPole configs' tries (docs/tuning.md, thirteenth sweep): each new model judged on one episode.
     "no-learning": (
         "learning off (alpha 0 on the Q dims): the prior's random policies alone",
@@ -137,10 +147,23 @@ def variant_hyperparams(env_id: str, name: str, config: dict[str, Any]) -> dict[
     return out
 
 
+def _qigmn_defaults() -> dict[str, Any]:
+    """QIGMN's keyword defaults: what a key the config entry leaves out is set to."""
+    import inspect
+
+    from sb3_qigmn import QIGMN
+
+    return {k: p.default for k, p in inspect.signature(QIGMN.__init__).parameters.items() if p.default is not p.empty}
+
+
 def is_noop(env_id: str, name: str, config: dict[str, Any]) -> bool:
-    """True when the variant changes nothing in this config entry (e.g. "random" when the config replays randomly)."""
-    base = config[env_id]
-    return name != "config" and all(base.get(k) == v for k, v in variant_hyperparams(env_id, name, config).items())
+    """True when the variant changes nothing in this config entry (e.g. "random" when the config replays randomly).
+
+    A key the entry leaves out counts as QIGMN's default, so a variant that sets the default is a no-op too.
+    """
+    base, defaults = config[env_id], _qigmn_defaults()
+    overrides = variant_hyperparams(env_id, name, config)
+    return name != "config" and all(base.get(k, defaults.get(k)) == v for k, v in overrides.items())
 
 
 def config_digest(env_id: str, name: str, config: dict[str, Any]) -> str:
