@@ -280,8 +280,7 @@ def main() -> None:
     parser.add_argument("--biases", type=int, default=25, help="grid points in bias over [-0.3, 0.3]")
     parser.add_argument("--episodes", type=int, default=30, help="start states each grid point is scored on")
     # 30 starts were the fresh score too until a later check: "push the way the car moves" scored -116.8 on
-    # seeds 9000-9029 and -131.2 on 1,000 (a return's spread over starts is 12-25), so every score that is
-    # reported as a policy's own is taken over 1,000 fresh starts.
+    # seeds 9000-9029 and -130.3 on 9000-9999, so every score reported as a policy's own is over 1,000.
     parser.add_argument("--fresh-episodes", type=int, default=1000, help="fresh start states for reported scores")
     parser.add_argument("--cem", action="store_true", help="also search the three-action affine class")
     parser.add_argument("--cem-starts", type=int, default=60, help="start positions each search draw is scored on")
