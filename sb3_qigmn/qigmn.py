@@ -294,7 +294,7 @@ class QIGMN(OffPolicyAlgorithm):
         self.n_restarts_ = 0
         self._episodes_unfrozen = 0  # training episodes in a row that ended not frozen (restart_episodes)
         self.replay_order = replay_order
-        self.q_clip = None if q_clip is None else (float(q_clip[0]), float(q_clip[1]))
+        self.q_clip = q_clip  # made a float tuple in _setup_model, which load() runs too
         self.exploration = exploration
         self.thompson_scale = thompson_scale
         self.exploration_hold_mu = exploration_hold_mu
@@ -302,7 +302,7 @@ class QIGMN(OffPolicyAlgorithm):
         self._held_action: np.ndarray | None = None
         self._held_steps: np.ndarray | None = None
         self.prior_scale = float(prior_scale)
-        self.prior_features = None if prior_features is None else tuple(int(i) for i in prior_features)
+        self.prior_features = prior_features  # made an int tuple in _setup_model, as q_clip
         self.prior_weights_: np.ndarray | None = None  # W of prior_scale, (n_actions, state_dim); None: off
         self.igmn_kwargs = dict(igmn_kwargs or {})
         self.exploration_rate = 0.0
@@ -417,7 +417,7 @@ class QIGMN(OffPolicyAlgorithm):
             self.igmn = self._build_estimator()
         self.replay_buffer.seed(self.seed)
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
-        # load() hands back SB3's JSON lists: keep the tuples of __init__ (a saved model equals its load).
+        # Tuples, here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
         if self.prior_features is not None:
             self.prior_features = tuple(int(i) for i in self.prior_features)
         if self.q_clip is not None:
