@@ -49,6 +49,8 @@ def plot_policy(
     names: list[str] | None = None,
     resolution: int = 200,
 ) -> Path:
+    if model.igmn is None:
+        raise ValueError("plot_policy draws the Q-IGMN's components; a planner_kwargs model has none")
     igmn = model.igmn
     state_dim, n_actions = model.policy.state_dim, model.policy.n_actions
     if fixed is None:

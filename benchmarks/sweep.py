@@ -65,7 +65,7 @@ def run(job: tuple[str, dict[str, Any], int, int, str]) -> dict[str, Any]:
         "solved": episodes_before_solve(returns, threshold),
         "first100": float(np.mean(returns[:100])),
         "last100": float(np.mean(returns[-100:])),
-        "K": model.igmn.n_components_,
+        "K": model.n_components_,
         "sps": model.num_timesteps / (time.perf_counter() - start),
     }
 

@@ -63,8 +63,7 @@ def main() -> None:
     mean, std = evaluate_policy(model, env, n_eval_episodes=args.eval_episodes, deterministic=True)
     print(f"\nQ-IGMN on {args.env} (seed {args.seed}), model saved in {run}")
     print(
-        f"  training: {len(returns)} episodes, {model.num_timesteps} steps, "
-        f"{model.igmn.n_components_} Gaussian components"
+        f"  training: {len(returns)} episodes, {model.num_timesteps} steps, {model.n_components_} Gaussian components"
     )
     if threshold is not None:
         solved = episodes_before_solve(returns, threshold)

@@ -13,6 +13,7 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_qigmn.igmn import IGMN, all_finite
+from sb3_qigmn.planning import GridPlanner
 
 __all__ = ["IGMNPolicy", "check_spaces"]
 
@@ -73,6 +74,7 @@ class IGMNPolicy(BasePolicy):
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
         self.igmn: IGMN | None = None
         self.prior_weights: np.ndarray | None = None
+        self.planner: GridPlanner | None = None  # QIGMN(planner_kwargs=...): the Q-values are planned
 
     def set_estimator(self, igmn: IGMN, prior_weights: np.ndarray | None = None) -> None:
         """Attach the joint [state, Q] estimator (dim = state_dim + n_actions).
@@ -91,14 +93,26 @@ class IGMNPolicy(BasePolicy):
             )
         self.igmn = igmn
         self.prior_weights = prior_weights
+        self.planner = None
+
+    def set_planner(self, planner: GridPlanner) -> None:
+        """Attach a :class:`~sb3_qigmn.planning.GridPlanner`: the Q-values become its planned ones."""
+        if planner.dim != self.state_dim or planner.n_actions != self.n_actions:
+            raise ValueError(
+                f"planner has state dim {planner.dim} and {planner.n_actions} actions, "
+                f"expected {self.state_dim} and {self.n_actions}"
+            )
+        self.planner = planner
+        self.igmn = None
+        self.prior_weights = None
 
     def q_values(self, states: np.ndarray) -> np.ndarray:
-        """Recalled Q-values.
+        """Recalled Q-values (or the planner's, when one is attached).
 
         :param states: array of shape (n, state_dim)
         :return: array of shape (n, n_actions)
         """
-        if self.igmn is None:
+        if self.igmn is None and self.planner is None:
             raise RuntimeError("IGMNPolicy has no estimator attached: use it through QIGMN")
         states = np.asarray(states, dtype=np.float64)
         if not all_finite(states):
@@ -106,6 +120,9 @@ class IGMNPolicy(BasePolicy):
             raise ValueError(f"observation rows {bad} contain NaN or inf")
         if states.ndim != 2 or states.shape[1] != self.state_dim:
             raise ValueError(f"expected states of shape (n, {self.state_dim}), got shape {states.shape}")
+        if self.planner is not None:
+            return self.planner.q_values(states)
+        assert self.igmn is not None
         q = self.igmn.recall(states, self.state_dim, check_input=False)
         if self.prior_weights is not None:
             q = q + self.prior_values(states)

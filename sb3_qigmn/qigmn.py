@@ -24,6 +24,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
 from sb3_qigmn.igmn import IGMN, all_finite, is_finite_real
+from sb3_qigmn.planning import GridPlanner
 from sb3_qigmn.policies import IGMNPolicy, check_spaces
 
 __all__ = ["QIGMN"]
@@ -46,6 +47,17 @@ _IGMN_KWARGS_SET_BY_QIGMN = {
     "max_components": "use QIGMN(max_components=...)",
     "v_min": "use QIGMN(v_min=...)",
     "sp_min": "use QIGMN(sp_min=...)",
+}
+# GridPlanner arguments that QIGMN sets from the env and its own gamma.
+_PLANNER_KWARGS_SET_BY_QIGMN = ("low", "high", "n_actions", "gamma")
+# Levers of the Q-learning path that planner_kwargs replaces, each with the value that means "off".
+_OFF_WITH_PLANNER = {
+    "prior_scale": 0.0,
+    "prior_features": None,
+    "exploration": "epsilon",
+    "freeze_threshold": None,
+    "restart_episodes": None,
+    "exploration_hold_mu": None,
 }
 
 
@@ -175,6 +187,14 @@ class QIGMN(OffPolicyAlgorithm):
         ``missing_covariance`` / ``covariance_rate``, which default here to ``"impute"`` /
         ``"min"``: see docs/design.md). Keys that QIGMN derives from its own arguments
         (``max_components``, ``mean_ini``, ``sigma_ini``, ...) raise a ValueError.
+    :param planner_kwargs: beyond the paper: model-based Q-values. When given (a dict, ``{}`` for the
+        defaults), no Q-IGMN is built; instead one IGMN per action learns the dynamics (the state's
+        change given the state), and the Q-values the agent acts on are planned by value iteration on
+        a grid over that model, with R-max exploration (:class:`~sb3_qigmn.planning.GridPlanner`, whose
+        options the dict holds; QIGMN sets its bounds from the observation space and its ``gamma``).
+        For low-dimensional bounded states (MountainCar-v0). The Q-learning options (``delta``, ``beta``,
+        ``learning_rate``, ``q_*``, ``igmn_kwargs``...) are then unused; the levers built on the Q-IGMN
+        (prior, Thompson, freeze, restart, held exploration) raise a ValueError. None (default): Q-IGMN.
     :param stats_window_size: window of the rollout/* logging means.
     :param tensorboard_log: the log location for tensorboard (if None, no logging).
     :param policy_kwargs: extra arguments for the policy (it takes none of its own).
@@ -225,6 +245,7 @@ class QIGMN(OffPolicyAlgorithm):
         prior_scale: float = 0.0,
         prior_features: Sequence[int] | None = None,
         igmn_kwargs: dict[str, Any] | None = None,
+        planner_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -305,6 +326,8 @@ class QIGMN(OffPolicyAlgorithm):
         self.prior_features = prior_features  # made an int tuple in _setup_model, as q_clip
         self.prior_weights_: np.ndarray | None = None  # W of prior_scale, (n_actions, state_dim); None: off
         self.igmn_kwargs = dict(igmn_kwargs or {})
+        self.planner_kwargs = None if planner_kwargs is None else dict(planner_kwargs)
+        self.planner: GridPlanner | None = None
         self.exploration_rate = 0.0
         self.frozen_ = False
         self.igmn: IGMN | None = None
@@ -381,6 +404,36 @@ class QIGMN(OffPolicyAlgorithm):
                 "reads, and the prior is off (prior_scale=0); set prior_scale > 0"
             )
         QIGMN._check_igmn_kwargs(params["igmn_kwargs"] or {})
+        if params["planner_kwargs"] is not None:
+            QIGMN._check_planner_kwargs(params)
+
+    @staticmethod
+    def _check_planner_kwargs(params: dict[str, Any]) -> None:
+        """ValueError for a ``planner_kwargs`` key GridPlanner does not take, or a Q-IGMN lever set beside it."""
+        planner_kwargs = params["planner_kwargs"]
+        if not isinstance(planner_kwargs, dict):
+            raise ValueError(f"planner_kwargs must be a dict of GridPlanner options, got {planner_kwargs!r}")
+        accepted = set(inspect.signature(GridPlanner.__init__).parameters) - {"self"}
+        for key in planner_kwargs:
+            if key in _PLANNER_KWARGS_SET_BY_QIGMN:
+                raise ValueError(
+                    f"planner_kwargs key {key!r} is set by QIGMN itself (from the observation space, the "
+                    "action space and QIGMN(gamma=...))"
+                )
+            if key not in accepted:
+                allowed = sorted(accepted - set(_PLANNER_KWARGS_SET_BY_QIGMN))
+                raise ValueError(f"planner_kwargs key {key!r} is not a GridPlanner argument; it takes {allowed}")
+        for name, off in _OFF_WITH_PLANNER.items():
+            if params[name] != off:
+                raise ValueError(
+                    f"QIGMN hyperparameter {name}={params[name]!r} acts on the Q-IGMN, which planner_kwargs "
+                    f"replaces: leave it at {off!r} or drop planner_kwargs"
+                )
+        if params["igmn_kwargs"]:
+            raise ValueError(
+                "igmn_kwargs configure the Q-IGMN, which planner_kwargs replaces: put the dynamics models' "
+                "IGMN options in planner_kwargs['igmn_kwargs']"
+            )
 
     def _check_prior_features(self, features: Sequence[int] | None) -> None:
         """ValueError (env closed) when a ``prior_features`` index is past the observation's last dim."""
@@ -413,8 +466,10 @@ class QIGMN(OffPolicyAlgorithm):
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
         super()._setup_model()
-        if self.igmn is None:  # load() restores the estimator before calling this: keep it
+        if self.planner_kwargs is None and self.igmn is None:  # load() restores the estimator: keep it
             self.igmn = self._build_estimator()
+        if self.planner_kwargs is not None and self.planner is None:  # likewise the planner
+            self.planner = self._build_planner()
         self.replay_buffer.seed(self.seed)
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
         # Tuples, here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
@@ -425,9 +480,28 @@ class QIGMN(OffPolicyAlgorithm):
         self.exploration_schedule = LinearSchedule(
             self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
         )
+        if self.planner is not None:
+            self.policy.set_planner(self.planner)
+            return
+        assert self.igmn is not None
         if self.prior_weights_ is None:  # load() restores it too
             self.prior_weights_ = self._draw_prior()
         self.policy.set_estimator(self.igmn, self.prior_weights_)
+
+    def _build_planner(self) -> GridPlanner:
+        """The GridPlanner of ``planner_kwargs`` over the observation box (ValueError if it is unbounded)."""
+        assert isinstance(self.observation_space, spaces.Box) and self.planner_kwargs is not None
+        low = self.observation_space.low.astype(np.float64).reshape(-1)
+        high = self.observation_space.high.astype(np.float64).reshape(-1)
+        unbounded = np.flatnonzero(
+            ~(np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED))
+        )
+        if unbounded.size:
+            raise ValueError(
+                f"planner_kwargs needs a bounded observation space: dims {unbounded.tolist()} of "
+                f"{self.observation_space} are unbounded (wrap the env to clip them, or drop planner_kwargs)"
+            )
+        return GridPlanner(low, high, self.policy.n_actions, self.gamma, **self.planner_kwargs)
 
     def _draw_prior(self) -> np.ndarray | None:
         """``W`` of ``prior_scale``, shape (n_actions, state_dim), from the seeded global numpy RNG."""
@@ -476,6 +550,13 @@ class QIGMN(OffPolicyAlgorithm):
             # covariance at the smaller rate so alpha moves only the Q means; igmn_kwargs overrides them.
             **{"missing_covariance": "impute", "covariance_rate": "min", **self.igmn_kwargs},
         )
+
+    @property
+    def n_components_(self) -> int:
+        """Gaussian components: the Q-IGMN's, or with ``planner_kwargs`` the dynamics models' together."""
+        if self.planner is not None:
+            return self.planner.n_components_
+        return 0 if self.igmn is None else self.igmn.n_components_
 
     # ----------------------------------------------------------------- acting
     def predict(
@@ -556,6 +637,11 @@ class QIGMN(OffPolicyAlgorithm):
         result = super()._setup_learn(*args, **kwargs)
         if self._last_obs is not None and not np.all(np.isfinite(self._last_obs)):
             raise ValueError("env.reset() returned a non-finite observation (NaN or inf)")
+        if self.planner is not None and self._vec_normalize_env is not None and self._vec_normalize_env.norm_obs:
+            # The planner's grid spans the observation space's bounds, which normalized observations ignore.
+            raise ValueError(
+                "planner_kwargs needs raw observations: use VecNormalize(norm_obs=False) or no VecNormalize"
+            )
         return result
 
     def _store_transition(
@@ -678,11 +764,29 @@ class QIGMN(OffPolicyAlgorithm):
             if self._stale_stacks[env_idx]:  # the old model's steps (restart_learns_episode=False)
                 self._stale_stacks[env_idx] = False
                 continue
-            if not self.frozen_:
+            if self.planner is not None:
+                self._learn_transitions(stack)
+            elif not self.frozen_:
                 self._learn_stack(stack)
         self.logger.record("train/frozen", int(self.frozen_))
         if self.restart_episodes is not None:
             self.logger.record("train/n_restarts", self.n_restarts_)
+
+    def _learn_transitions(self, stack: StackContents) -> None:
+        """``planner_kwargs``: the stack's transitions into the planner's models, each once (order is moot)."""
+        assert self.planner is not None
+        n = len(stack.rewards)
+        states = stack.observations.reshape(n, -1).astype(np.float64)
+        next_states = stack.next_observations.reshape(n, -1).astype(np.float64)
+        actions = stack.actions.reshape(n).astype(np.int64)
+        for i in range(n):
+            self.planner.learn(
+                states[i], int(actions[i]), float(stack.rewards[i]), next_states[i], bool(stack.terminated[i])
+            )
+        self._n_updates += n
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("planner/n_plans", self.planner.n_plans_)
+        self.logger.record("igmn/n_components", self.planner.n_components_)
 
     def _learn_stack(self, stack: StackContents) -> None:
         """One single pass over a popped stack (Algorithm 4's replay, section 5).

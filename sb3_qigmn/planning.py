@@ -1,0 +1,309 @@
+"""Model-based Q-values: per-action IGMN models of the dynamics, planned on a grid by value iteration.
+
+Beyond the paper. Q-IGMN's Q-learning never solved MountainCar-v0 (docs/tuning.md): the -110 window
+needs a near-optimal policy from the first episodes, and the Q of MountainCar is far from what a few
+Gaussian components can fit. Its dynamics are not: they are smooth in the state, so an IGMN regression
+of the state change, one per action, is accurate after a few episodes. This module plans on that
+model instead of learning Q directly:
+
+* **Dynamics.** For each action ``a`` an :class:`~sb3_qigmn.IGMN` over ``[z(s), z(s') - z(s)]``, with
+  ``z(s) = (s - low) / (high - low)`` the box-normalized state; ``recall`` of the change given ``z(s)``
+  (Gaussian-mixture regression) predicts the next state.
+* **Reward and termination** are tabular: the mean reward of ``(a, cell of s)`` over ``cells`` bins per
+  dim, and the fraction of the observed next states in each fine cell (the value grid's cells) that
+  ended the episode.
+* **Exploration** is R-max (Brafman & Tennenholtz 2002): a pair ``(a, cell of s)`` tried fewer than
+  ``min_visits`` times is worth ``optimistic_value``, so the greedy policy heads for what it has not
+  tried, and stops doing so once everything reachable is known.
+* **Planning** is value iteration on a ``grid_size``-per-dim grid of the box: the model's next state
+  from every node, the value there by multilinear interpolation between the nodes,
+  ``Q(s, a) = r(s, a) + gamma (1 - P(end | s')) V(s')`` and ``V = max_a Q``, from ``V = 0`` for at most
+  ``max_iterations`` sweeps (a finite horizon when ``gamma = 1``). The policy's Q-values at any state are
+  the grid's, interpolated. A plan is redone when ``replan_every`` transitions were learned since the
+  last one, at the next query.
+
+The grid has ``grid_size ** d`` nodes, so this is for low-dimensional, bounded states (MountainCar's 2
+dims); :class:`GridPlanner` refuses more than ``MAX_GRID_NODES``.
+
+This module stays free of torch, gymnasium and stable-baselines3 imports, like ``igmn.py``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import numpy as np
+from scipy.sparse import csr_matrix
+
+from sb3_qigmn.igmn import IGMN
+
+__all__ = ["GridPlanner", "MAX_GRID_NODES"]
+
+# Value iteration touches every node x action x 2^d corners per sweep; past this it is no longer interactive.
+MAX_GRID_NODES = 1_000_000
+
+
+class GridPlanner:
+    """Q-values planned on a grid over a learned IGMN model of the dynamics (see the module docstring).
+
+    Parameters
+    ----------
+    low, high : array-like of shape (d,)
+        Finite bounds of the state box; states are clipped into it.
+    n_actions : int
+    gamma : float
+        Discount in [0, 1].
+    delta : float, default=0.05
+        Initial std of a dynamics component along each state dim, as a fraction of its range.
+    beta : float, default=0.1
+        IGMN novelty level of the dynamics models.
+    target_std : float, default=0.03
+        Initial std of a component along each predicted change, in box-normalized units.
+    grid_size : int, default=81
+        Nodes per dim of the value grid (>= 2).
+    cells : int, default=8
+        Bins per dim of the visit counts (exploration) and the reward table.
+    min_visits : int, default=1
+        Tries of ``(action, cell)`` before it counts as known.
+    optimistic_value : float, default=0.0
+        Value of an unknown ``(action, cell)``; it should be at least the best return reachable
+        (0 for tasks that pay -1 per step until the goal).
+    max_iterations : int, default=300
+        Cap on value-iteration sweeps per plan.
+    tol : float, default=1e-4
+        A plan stops early when no value moves by more than this in a sweep.
+    replan_every : int, default=50
+        Transitions learned between plans.
+    igmn_kwargs : dict, optional
+        Further :class:`~sb3_qigmn.IGMN` options for the dynamics models.
+    """
+
+    def __init__(
+        self,
+        low: np.ndarray,
+        high: np.ndarray,
+        n_actions: int,
+        gamma: float,
+        *,
+        delta: float = 0.05,
+        beta: float = 0.1,
+        target_std: float = 0.03,
+        grid_size: int = 81,
+        cells: int = 8,
+        min_visits: int = 1,
+        optimistic_value: float = 0.0,
+        max_iterations: int = 300,
+        tol: float = 1e-4,
+        replan_every: int = 50,
+        lookahead: bool = False,
+        igmn_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        self.low = np.asarray(low, dtype=np.float64).reshape(-1)
+        self.high = np.asarray(high, dtype=np.float64).reshape(-1)
+        self.n_actions = int(n_actions)
+        self.gamma = float(gamma)
+        self.grid_size = grid_size
+        self.cells = cells
+        self.min_visits = min_visits
+        self.optimistic_value = float(optimistic_value)
+        self.max_iterations = max_iterations
+        self.tol = tol
+        self.replan_every = replan_every
+        self.lookahead = lookahead
+        self._check_parameters(delta, beta, target_std)
+        d = self.dim
+        self.models = [
+            IGMN(
+                2 * d,
+                np.concatenate([np.full(d, delta), np.full(d, target_std)]),
+                beta,
+                # Mixture of experts: the state alone places a point (and creates components), as in recall.
+                novelty_dims=np.arange(d),
+                posterior_dims=np.arange(d),
+                **(igmn_kwargs or {}),
+            )
+            for _ in range(self.n_actions)
+        ]
+        self.visits_ = np.zeros((self.n_actions, cells**d))
+        self.reward_sums_ = np.zeros((self.n_actions, cells**d))
+        n_fine = (grid_size - 1) ** d
+        self.next_visits_ = np.zeros(n_fine)
+        self.next_ends_ = np.zeros(n_fine)
+        axes = [np.linspace(0.0, 1.0, grid_size)] * d
+        # (grid_size**d, d) box-normalized nodes, the last dim varying fastest (C order).
+        self._nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
+        self.values_ = np.zeros(len(self._nodes))  # V on the nodes
+        self.q_grid_ = np.full((self.n_actions, len(self._nodes)), self.optimistic_value)
+        self.n_learned_ = 0
+        self.n_plans_ = 0
+        self.n_sweeps_ = 0  # of the last plan
+        self._learned_at_plan = 0
+
+    def _check_parameters(self, delta: float, beta: float, target_std: float) -> None:
+        d = self.low.size
+        checks = {
+            "low/high": self.low.shape == self.high.shape
+            and d >= 1
+            and bool(np.all(np.isfinite(self.low) & np.isfinite(self.high) & (self.high > self.low))),
+            "n_actions": self.n_actions >= 1,
+            "gamma": 0.0 <= self.gamma <= 1.0,
+            "delta": delta > 0.0 and np.isfinite(delta),
+            "beta": 0.0 < beta <= 1.0,
+            "target_std": target_std > 0.0 and np.isfinite(target_std),
+            "grid_size": isinstance(self.grid_size, (int, np.integer)) and self.grid_size >= 2,
+            "cells": isinstance(self.cells, (int, np.integer)) and self.cells >= 1,
+            "min_visits": isinstance(self.min_visits, (int, np.integer)) and self.min_visits >= 1,
+            "optimistic_value": bool(np.isfinite(self.optimistic_value)),
+            "max_iterations": isinstance(self.max_iterations, (int, np.integer)) and self.max_iterations >= 1,
+            "tol": self.tol >= 0.0,
+            "replan_every": isinstance(self.replan_every, (int, np.integer)) and self.replan_every >= 1,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(
+                    f"invalid GridPlanner parameter {name}: got {self._shown(name, delta, beta, target_std)}"
+                )
+        if self.grid_size**d > MAX_GRID_NODES:
+            raise ValueError(
+                f"GridPlanner grid of {self.grid_size}^{d} = {self.grid_size**d:,} nodes exceeds {MAX_GRID_NODES:,}: "
+                "the planner is for low-dimensional states; lower grid_size"
+            )
+
+    def _shown(self, name: str, delta: float, beta: float, target_std: float) -> str:
+        local = {"delta": delta, "beta": beta, "target_std": target_std}
+        if name == "low/high":
+            return f"low={self.low.tolist()!r}, high={self.high.tolist()!r} (need finite bounds, high > low)"
+        return repr(local.get(name, getattr(self, name, None)))
+
+    @property
+    def dim(self) -> int:
+        """Dimension ``d`` of the state."""
+        return self.low.size
+
+    # ------------------------------------------------------------ geometry
+    def _normalize(self, states: np.ndarray) -> np.ndarray:
+        """(n, d) states to box-normalized coordinates in [0, 1] (clipped)."""
+        return np.clip((states - self.low) / (self.high - self.low), 0.0, 1.0)
+
+    def _cell_index(self, z: np.ndarray, bins: int) -> np.ndarray:
+        """(n, d) normalized points to flat indices of ``bins`` equal bins per dim, shape (n,)."""
+        idx = np.minimum((z * bins).astype(np.int64), bins - 1)
+        return np.ravel_multi_index(tuple(idx.T), (bins,) * self.dim)
+
+    def _interpolation(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Multilinear interpolation onto the grid: corner node indices and weights, each (n, 2^d).
+
+        ``(weights * f[nodes]).sum(1)`` is exact for any f affine in z (tested).
+        """
+        g = self.grid_size - 1
+        pos = z * g
+        base = np.minimum(pos.astype(np.int64), g - 1)  # the cell's lower corner (z = 1 in the last cell)
+        frac = pos - base
+        nodes, weights = [], []
+        for corner in itertools.product((0, 1), repeat=self.dim):
+            c = np.asarray(corner)
+            nodes.append(np.ravel_multi_index(tuple((base + c).T), (self.grid_size,) * self.dim))
+            weights.append(np.prod(np.where(c == 1, frac, 1.0 - frac), axis=1))
+        return np.stack(nodes, axis=1), np.stack(weights, axis=1)
+
+    # ------------------------------------------------------------ learning
+    def learn(self, state: np.ndarray, action: int, reward: float, next_state: np.ndarray, terminated: bool) -> None:
+        """Learn one transition: its action's dynamics model, the reward table, the counts.
+
+        :param state: array of shape (d,)
+        :param next_state: array of shape (d,): the true next state (the terminal one when ``terminated``)
+        :param terminated: the episode ended in ``next_state`` (not a time-limit truncation)
+        """
+        z = self._normalize(np.asarray(state, dtype=np.float64).reshape(1, -1))
+        z_next = self._normalize(np.asarray(next_state, dtype=np.float64).reshape(1, -1))
+        self.models[action].learn(np.concatenate([z[0], z_next[0] - z[0]]), check_input=False)
+        cell = self._cell_index(z, self.cells)[0]
+        self.visits_[action, cell] += 1
+        self.reward_sums_[action, cell] += reward
+        fine = self._cell_index(z_next, self.grid_size - 1)[0]
+        self.next_visits_[fine] += 1
+        self.next_ends_[fine] += float(terminated)
+        self.n_learned_ += 1
+
+    def predict_next(self, z: np.ndarray) -> np.ndarray:
+        """The models' next states (normalized, clipped) from normalized states ``z`` (n, d): (n_actions, n, d)."""
+        out = np.empty((self.n_actions, len(z), self.dim))
+        for a, model in enumerate(self.models):
+            change = model.recall(z, self.dim, check_input=False) if model.n_components_ else 0.0
+            out[a] = np.clip(z + change, 0.0, 1.0)
+        return out
+
+    # ------------------------------------------------------------ planning
+    def plan(self) -> None:
+        """Value iteration on the grid over the current model (the module docstring's equations)."""
+        cells = self._cell_index(self._nodes, self.cells)
+        known = self.visits_[:, cells] >= self.min_visits  # (A, N)
+        mean_reward = self.reward_sums_[:, cells] / np.maximum(self.visits_[:, cells], 1)
+        z_next = self.predict_next(self._nodes)  # (A, N, d)
+        flat = z_next.reshape(-1, self.dim)
+        nodes, weights = self._interpolation(flat)
+        fine = self._cell_index(flat, self.grid_size - 1)
+        p_end = self.next_ends_[fine] / np.maximum(self.next_visits_[fine], 1)  # (A * N,)
+        # The discounted, interpolated transition matrix: row (a, node) holds gamma (1 - P(end)) times the
+        # 2^d interpolation weights of that node's predicted next state. A sweep is then one sparse product.
+        n_nodes = len(self._nodes)
+        data = (self.gamma * (1.0 - p_end)[:, None] * weights).ravel()
+        rows = np.repeat(np.arange(self.n_actions * n_nodes), weights.shape[1])
+        transition = csr_matrix((data, (rows, nodes.ravel())), shape=(self.n_actions * n_nodes, n_nodes))
+        reward = mean_reward.ravel()
+        unknown = ~known.ravel()
+        # Warm start from the last plan when gamma < 1 (a contraction: the same fixed point from any start,
+        # in far fewer sweeps). With gamma = 1 the cap on sweeps is the horizon, so each plan starts at 0.
+        values = self.values_.copy() if self.gamma < 1.0 else np.zeros(n_nodes)
+        q = np.empty(self.n_actions * n_nodes)
+        sweeps = 0
+        while sweeps < self.max_iterations:
+            q = reward + transition @ values
+            q[unknown] = self.optimistic_value  # R-max: the untried look as good as possible
+            new_values = q.reshape(self.n_actions, n_nodes).max(axis=0)
+            change = float(np.max(np.abs(new_values - values)))
+            values = new_values
+            sweeps += 1
+            if change <= self.tol:
+                break
+        q = q.reshape(self.n_actions, n_nodes)
+        self.values_, self.q_grid_ = values, q
+        self.n_plans_ += 1
+        self.n_sweeps_ = sweeps
+        self._learned_at_plan = self.n_learned_
+
+    def q_values(self, states: np.ndarray) -> np.ndarray:
+        """Planned Q-values, replanning first when ``replan_every`` transitions are new.
+
+        :param states: array of shape (n, d)
+        :return: array of shape (n, n_actions): the grid's Q interpolated at each state, and
+            ``optimistic_value`` for an action not yet known in the state's cell
+        """
+        if self.n_learned_ - self._learned_at_plan >= self.replan_every or (self.n_plans_ == 0 and self.n_learned_):
+            self.plan()
+        z = self._normalize(np.asarray(states, dtype=np.float64).reshape(-1, self.dim))
+        cells = self._cell_index(z, self.cells)
+        if self.lookahead:
+            q = self._lookahead(z, cells)
+        else:
+            nodes, weights = self._interpolation(z)
+            q = np.einsum("ank,nk->na", self.q_grid_[:, nodes], weights)
+        known = self.visits_[:, cells] >= self.min_visits  # (A, n)
+        return np.where(known.T, q, self.optimistic_value)
+
+    def _lookahead(self, z: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """One step of the model from the states themselves, then V interpolated: (n, n_actions)."""
+        z_next = self.predict_next(z)  # (A, n, d)
+        flat = z_next.reshape(-1, self.dim)
+        nodes, weights = self._interpolation(flat)
+        fine = self._cell_index(flat, self.grid_size - 1)
+        p_end = (self.next_ends_[fine] / np.maximum(self.next_visits_[fine], 1)).reshape(self.n_actions, -1)
+        v_next = (weights * self.values_[nodes]).sum(axis=1).reshape(self.n_actions, -1)
+        mean_reward = self.reward_sums_[:, cells] / np.maximum(self.visits_[:, cells], 1)
+        return (mean_reward + self.gamma * (1.0 - p_end) * v_next).T
+
+    @property
+    def n_components_(self) -> int:
+        """Components over all the dynamics models."""
+        return sum(m.n_components_ for m in self.models)

@@ -1,0 +1,266 @@
+"""GridPlanner (model-based Q-values) against direct computation, and QIGMN(planner_kwargs=...)."""
+
+from __future__ import annotations
+
+import itertools
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.interpolate import RegularGridInterpolator
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from sb3_qigmn import QIGMN
+from sb3_qigmn.planning import GridPlanner
+
+
+def _planner(d: int = 2, **kwargs: object) -> GridPlanner:
+    low, high = -np.arange(1, d + 1, dtype=float), np.arange(1, d + 1, dtype=float) * 2.0
+    return GridPlanner(low, high, 3, 0.9, **kwargs)  # type: ignore[arg-type]
+
+
+def _states(planner: GridPlanner, n: int, rng: np.random.Generator) -> np.ndarray:
+    return planner.low + rng.random((n, planner.dim)) * (planner.high - planner.low)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_interpolation_is_exact_for_affine_functions(d: int) -> None:
+    planner = _planner(d, grid_size=5)
+    rng = np.random.default_rng(d)
+    slope, offset = rng.normal(size=d), rng.normal()
+    values_at_nodes = planner._nodes @ slope + offset
+    z = np.vstack([rng.random((50, d)), np.ones((1, d)), np.zeros((1, d))])  # the box's corners included
+    nodes, weights = planner._interpolation(z)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+    np.testing.assert_allclose((weights * values_at_nodes[nodes]).sum(axis=1), z @ slope + offset, atol=1e-12)
+
+
+def _fill(planner: GridPlanner, rng: np.random.Generator, skip: tuple[int, int] | None = None) -> list[tuple]:
+    """Learn random transitions (next state = state + an action-dependent shift, reward -1 or -2, the
+    episode ending past 0.8 of the first dim) until every (action, cell) but ``skip`` is tried."""
+    data = []
+    shifts = np.array([-0.1, 0.05, 0.15])
+    while True:
+        unknown = planner.visits_ < 1
+        if skip is not None:
+            unknown[skip] = False
+        if not unknown.any():
+            return data
+        s = _states(planner, 1, rng)[0]
+        a = int(rng.integers(3))
+        z = planner._normalize(s[None])[0]
+        if skip is not None and a == skip[0] and planner._cell_index(z[None], planner.cells)[0] == skip[1]:
+            continue
+        z_next = np.clip(z + shifts[a] + 0.02 * rng.normal(size=z.shape), 0.0, 1.0)
+        s_next = planner.low + z_next * (planner.high - planner.low)
+        reward, ended = (-1.0 if a != 2 else -2.0), bool(z_next[0] >= 0.8)
+        planner.learn(s, a, reward, s_next, ended)
+        data.append((z, a, reward, z_next, ended))
+
+
+def test_value_iteration_matches_policy_iteration_by_linear_solves() -> None:
+    """``plan()``'s V is the fixed point of ``V = max_a Q_a``, with ``Q_a = r_a + gamma diag(1 - P_end) T_a V``
+    for a tried pair and ``optimistic_value`` for an untried one; here solved independently by policy
+    iteration, whose evaluations are ``np.linalg.solve`` calls, with ``T_a`` built from scipy's linear
+    interpolator and ``r_a``, ``P_end`` counted from the raw data."""
+    rng = np.random.default_rng(0)
+    g, cells, gamma, optimistic = 6, 3, 0.9, -0.5
+    planner = GridPlanner(
+        np.array([-1.0, 0.0]), np.array([1.0, 3.0]), 3, gamma,
+        grid_size=g, cells=cells, optimistic_value=optimistic, max_iterations=100_000, tol=1e-12,
+    )  # fmt: skip
+    data = _fill(planner, rng, skip=(1, 4))
+    planner.plan()
+
+    nodes = planner._nodes
+    n = len(nodes)
+    axes = (np.linspace(0, 1, g),) * 2
+    z_next = planner.predict_next(nodes)  # the model is given; what is checked is the planning on it
+    bins = lambda z, k: np.minimum((z * k).astype(int), k - 1)  # noqa: E731
+    fine_ends, fine_all = np.zeros((g - 1, g - 1)), np.zeros((g - 1, g - 1))
+    rewards, tries = np.zeros((3, cells, cells)), np.zeros((3, cells, cells))
+    for z, a, r, zn, ended in data:
+        i, j = bins(z, cells)
+        rewards[a, i, j] += r
+        tries[a, i, j] += 1
+        fi, fj = bins(zn, g - 1)
+        fine_all[fi, fj] += 1
+        fine_ends[fi, fj] += ended
+    node_cells = bins(nodes, cells)
+    T, R, known = [], [], []
+    for a in range(3):
+        columns = [RegularGridInterpolator(axes, np.eye(n)[k].reshape(g, g))(z_next[a]) for k in range(n)]
+        fi, fj = bins(z_next[a], g - 1).T
+        p_end = fine_ends[fi, fj] / np.maximum(fine_all[fi, fj], 1)
+        T.append(gamma * (1 - p_end)[:, None] * np.stack(columns, axis=1))
+        t = tries[a, node_cells[:, 0], node_cells[:, 1]]
+        R.append(rewards[a, node_cells[:, 0], node_cells[:, 1]] / np.maximum(t, 1))
+        known.append(t >= 1)
+    assert not all(k.all() for k in known)  # the skipped pair is untried: the optimistic branch is exercised
+
+    def q_of(values: np.ndarray) -> np.ndarray:
+        return np.stack([np.where(known[a], R[a] + T[a] @ values, optimistic) for a in range(3)])
+
+    policy = np.zeros(n, dtype=int)
+    for _ in range(100):
+        rows = np.arange(n)
+        T_pi = np.stack([T[a] for a in range(3)])[policy, rows]
+        r_pi = np.stack(R)[policy, rows]
+        known_pi = np.stack(known)[policy, rows]
+        # Unknown rows: V = optimistic exactly (no transition); known rows: V - T_pi V = r_pi.
+        A = np.where(known_pi[:, None], np.eye(n) - T_pi, np.eye(n))
+        b = np.where(known_pi, r_pi, optimistic)
+        values = np.linalg.solve(A, b)
+        improved = q_of(values).argmax(axis=0)
+        if np.array_equal(improved, policy) or np.allclose(q_of(values).max(axis=0), values, atol=1e-12):
+            break
+        policy = improved
+    np.testing.assert_allclose(planner.values_, values, atol=1e-8)
+    np.testing.assert_allclose(planner.q_grid_, q_of(values), atol=1e-8)
+
+
+def test_dynamics_models_recover_linear_dynamics() -> None:
+    """Each action's IGMN regression of the change recovers affine dynamics (the exact conditional mean)."""
+    rng = np.random.default_rng(1)
+    planner = _planner(2, delta=0.3, beta=0.01)
+    A = [np.array([[0.01, 0.02], [-0.03, 0.0]]), np.zeros((2, 2)), np.array([[0.0, -0.01], [0.02, 0.01]])]
+    b = [np.array([0.02, -0.01]), np.array([0.0, 0.03]), np.array([-0.02, 0.0])]
+    for _ in range(3000):
+        z = 0.2 + 0.6 * rng.random(2)
+        a = int(rng.integers(3))
+        s = planner.low + z * (planner.high - planner.low)
+        s_next = planner.low + (z + A[a] @ z + b[a]) * (planner.high - planner.low)
+        planner.learn(s, a, -1.0, s_next, False)
+    z = 0.3 + 0.4 * rng.random((20, 2))
+    predicted = planner.predict_next(z)
+    for a in range(3):
+        np.testing.assert_allclose(predicted[a], z + z @ A[a].T + b[a], atol=1e-4)
+
+
+def test_untried_actions_look_optimistic_until_tried() -> None:
+    planner = _planner(2, cells=4, optimistic_value=0.0)
+    s = np.array([[0.1, 0.5]])
+    np.testing.assert_array_equal(planner.q_values(s), [[0.0, 0.0, 0.0]])
+    planner.learn(s[0], 1, -1.0, s[0] + 0.01, False)
+    q = planner.q_values(s)[0]
+    assert q[1] < 0.0 and q[0] == 0.0 and q[2] == 0.0  # only the tried pair has a planned (negative) value
+    far = np.array([[-0.9, 3.5]])  # another cell: still all untried
+    np.testing.assert_array_equal(planner.q_values(far), [[0.0, 0.0, 0.0]])
+    # Just across the cell's lower edge in dim 0 (z = 0.249 < 0.25): untried, though one of the grid
+    # nodes it interpolates from lies in the tried cell and holds the planned value.
+    edge = np.array([[-1.0 + 0.249 * 3.0, 0.5]])
+    np.testing.assert_array_equal(planner.q_values(edge), [[0.0, 0.0, 0.0]])
+
+
+def test_replans_every_replan_every_transitions() -> None:
+    planner = _planner(2, replan_every=5)
+    rng = np.random.default_rng(2)
+    s = _states(planner, 12, rng)
+    planner.q_values(s[:1])
+    assert planner.n_plans_ == 0  # nothing learned: nothing to plan
+    for i in range(11):
+        planner.learn(s[i], i % 3, -1.0, s[i + 1], False)
+        planner.q_values(s[:1])
+        # The first transition, then 5 new ones since the last plan: plans at 1, 6 and 11 learned.
+        assert planner.n_plans_ == 1 + i // 5, i
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"grid_size": 1}, "grid_size"),
+        ({"cells": 0}, "cells"),
+        ({"min_visits": 0}, "min_visits"),
+        ({"delta": 0.0}, "delta"),
+        ({"beta": 1.5}, "beta"),
+        ({"optimistic_value": float("inf")}, "optimistic_value"),
+        ({"replan_every": 0}, "replan_every"),
+        ({"grid_size": 1001}, "exceeds"),
+    ],
+)
+def test_bad_parameters_name_themselves(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        _planner(2, **kwargs)
+
+
+def test_unbounded_box_and_bad_gamma_are_refused() -> None:
+    with pytest.raises(ValueError, match="low/high.*finite"):
+        GridPlanner(np.array([0.0, -np.inf]), np.array([1.0, 1.0]), 2, 0.9)
+    with pytest.raises(ValueError, match="gamma"):
+        GridPlanner(np.zeros(2), np.ones(2), 2, 1.5)
+
+
+# ------------------------------------------------------------------ QIGMN(planner_kwargs=...)
+MC = "MountainCar-v0"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"prior_scale": 1.0}, "prior_scale"),
+        ({"exploration": "thompson"}, "exploration"),
+        ({"freeze_threshold": -110.0}, "freeze_threshold"),
+        ({"freeze_threshold": -110.0, "restart_episodes": 1}, "freeze_threshold"),
+        ({"exploration_hold_mu": 1.5}, "exploration_hold_mu"),
+        ({"igmn_kwargs": {"min_shrink": 0.2}}, "planner_kwargs\\['igmn_kwargs'\\]"),
+    ],
+)
+def test_planner_mode_refuses_the_q_igmn_levers(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        QIGMN(MC, planner_kwargs={}, **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("key", "match"), [("gamma", "set by QIGMN"), ("low", "set by QIGMN"), ("cell", "not a GridPlanner")]
+)
+def test_planner_mode_refuses_bad_planner_keys(key: str, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        QIGMN(MC, planner_kwargs={key: 1})
+
+
+def test_planner_mode_needs_a_bounded_observation_space() -> None:
+    with pytest.raises(ValueError, match=r"dims \[1, 3\]"):  # CartPole's velocities are unbounded
+        QIGMN("CartPole-v1", planner_kwargs={})
+
+
+def test_planner_mode_refuses_normalized_observations() -> None:
+    env = VecNormalize(DummyVecEnv([lambda: gym.make(MC)]))
+    model = QIGMN(env, planner_kwargs={})
+    with pytest.raises(ValueError, match="raw observations"):
+        model.learn(10)
+
+
+def test_planner_mode_builds_no_q_igmn_and_survives_save_and_load(tmp_path) -> None:
+    model = QIGMN(MC, buffer_size=1, planner_kwargs={"grid_size": 21, "replan_every": 20}, seed=0)
+    assert model.igmn is None and model.planner is not None
+    model.learn(300)
+    assert model.planner.n_learned_ == 300 and model.planner.n_plans_ >= 300 // 20
+    states = np.array([[-0.5, 0.0], [-1.0, 0.05], [0.3, -0.03]])
+    before = model.policy.q_values(states)
+    model.save(tmp_path / "m.zip")
+    loaded = QIGMN.load(tmp_path / "m.zip", env=gym.make(MC))
+    assert loaded.igmn is None
+    np.testing.assert_array_equal(loaded.policy.q_values(states), before)
+    loaded.learn(50, reset_num_timesteps=False)  # and it goes on learning
+    assert loaded.planner.n_learned_ == 350
+
+
+def test_planner_transitions_reach_the_planner_with_terminal_states() -> None:
+    """Each transition is learned once, with the terminal observation (not the reset one) when it ended."""
+    model = QIGMN(MC, buffer_size=1, planner_kwargs={"grid_size": 11}, seed=0)
+    seen: list[tuple] = []
+    original = model.planner.learn
+
+    def spy(state, action, reward, next_state, terminated):  # type: ignore[no-untyped-def]
+        seen.append((np.array(state), action, reward, np.array(next_state), terminated))
+        original(state, action, reward, next_state, terminated)
+
+    model.planner.learn = spy  # type: ignore[method-assign]
+    model.learn(250)  # 200-step episodes: one time-limit truncation
+    assert len(seen) == 250
+    # A truncated step is not a termination, and its next state continues the trajectory (a step away).
+    assert not any(t for *_, t in seen)
+    s199, s200 = seen[199][0], seen[199][3]
+    assert np.all(np.abs(s200 - s199) < 0.1)
+    for (_, _, _, nxt, _), (cur, *_) in itertools.pairwise(seen[:199]):
+        np.testing.assert_array_equal(nxt, cur)
