@@ -413,6 +413,19 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
                 f"| {_fmt(s['median_seconds'], 1)} | {s['steps_per_second']:,.0f} |"
             )
         images += plot_env(env_id, by_env[env_id], img_dir)
+    planned = sorted(
+        env_id
+        for env_id, algos in by_env.items()
+        if any("planner_kwargs" in r["hyperparams"] for r in algos.get("qigmn", []))
+    )
+    if planned:
+        # The table must not pass a model-based result off as Q-learning (docs/design.md, planner_kwargs).
+        lines += [
+            "",
+            f"Q-IGMN's config for {', '.join(planned)} sets `planner_kwargs`: those rows are model-based (IGMN models",
+            "of the dynamics, planned by value iteration on a grid, with R-max exploration; docs/design.md), not",
+            "the paper's Q-learning. Every other Q-IGMN row is Q-learning.",
+        ]
     lines += target_lines(by_env, summaries)
     lines += ["", "Budgets and seeds per row:", ""]
     for env_id in sorted(by_env):

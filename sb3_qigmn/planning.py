@@ -17,10 +17,11 @@ model instead of learning Q directly:
   tried, and stops doing so once everything reachable is known.
 * **Planning** is value iteration on a ``grid_size``-per-dim grid of the box: the model's next state
   from every node, the value there by multilinear interpolation between the nodes,
-  ``Q(s, a) = r(s, a) + gamma (1 - P(end | s')) V(s')`` and ``V = max_a Q``, from ``V = 0`` for at most
-  ``max_iterations`` sweeps (a finite horizon when ``gamma = 1``). The policy's Q-values at any state are
-  the grid's, interpolated. A plan is redone when ``replan_every`` transitions were learned since the
-  last one, at the next query.
+  ``Q(s, a) = r(s, a) + gamma (1 - P(end | s')) V(s')`` and ``V = max_a Q``, for at most
+  ``max_iterations`` sweeps, from the last plan's ``V`` when ``gamma < 1`` and from ``V = 0`` when
+  ``gamma = 1`` (a finite horizon). The policy's Q-values at a state are one model step from the state
+  itself with ``V`` interpolated there (``lookahead``), or else the grid's Q interpolated. A plan is
+  redone when ``replan_every`` transitions were learned since the last one, at the next query.
 
 The grid has ``grid_size ** d`` nodes, so this is for low-dimensional, bounded states (MountainCar's 2
 dims); :class:`GridPlanner` refuses more than ``MAX_GRID_NODES``.
@@ -62,8 +63,9 @@ class GridPlanner:
         Initial std of a component along each predicted change, in box-normalized units.
     grid_size : int, default=81
         Nodes per dim of the value grid (>= 2).
-    cells : int, default=8
-        Bins per dim of the visit counts (exploration) and the reward table.
+    cells : int, default=6
+        Bins per dim of the visit counts (exploration) and the reward table. Fewer bins, less exploring:
+        on MountainCar-v0 6 did better than 8 (docs/tuning.md).
     min_visits : int, default=1
         Tries of ``(action, cell)`` before it counts as known.
     optimistic_value : float, default=0.0
@@ -75,6 +77,10 @@ class GridPlanner:
         A plan stops early when no value moves by more than this in a sweep.
     replan_every : int, default=50
         Transitions learned between plans.
+    lookahead : bool, default=True
+        Act on one step of the model from the state itself, ``r + gamma (1 - P(end)) V(model(s, a))``
+        (``n_actions`` recalls per query); False interpolates the grid's Q at the state instead (cheaper,
+        and worse on MountainCar-v0: docs/tuning.md).
     igmn_kwargs : dict, optional
         Further :class:`~sb3_qigmn.IGMN` options for the dynamics models.
     """
@@ -90,13 +96,13 @@ class GridPlanner:
         beta: float = 0.1,
         target_std: float = 0.03,
         grid_size: int = 81,
-        cells: int = 8,
+        cells: int = 6,
         min_visits: int = 1,
         optimistic_value: float = 0.0,
         max_iterations: int = 300,
         tol: float = 1e-4,
         replan_every: int = 50,
-        lookahead: bool = False,
+        lookahead: bool = True,
         igmn_kwargs: dict[str, Any] | None = None,
     ) -> None:
         self.low = np.asarray(low, dtype=np.float64).reshape(-1)

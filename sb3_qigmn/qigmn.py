@@ -427,7 +427,8 @@ class QIGMN(OffPolicyAlgorithm):
             if params[name] != off:
                 raise ValueError(
                     f"QIGMN hyperparameter {name}={params[name]!r} acts on the Q-IGMN, which planner_kwargs "
-                    f"replaces: leave it at {off!r} or drop planner_kwargs"
+                    f"replaces: leave it at {off!r} or drop planner_kwargs (rl_zoo3's -optimize draws the "
+                    "Q-learning search space, which a planner_kwargs config cannot take)"
                 )
         if params["igmn_kwargs"]:
             raise ValueError(

@@ -155,7 +155,7 @@ def test_optimize_with_shared_storage(tmp_path: Path, monkeypatch: pytest.Monkey
     assert len(study.trials) == 2 and all(t.state.name == "COMPLETE" for t in study.trials)
 
 
-@pytest.mark.parametrize("env_id", ["CartPole-v0", "CartPole-v1", "MountainCar-v0", "Acrobot-v1"])
+@pytest.mark.parametrize("env_id", ["CartPole-v0", "CartPole-v1", "Acrobot-v1"])
 def test_sampled_trials_keep_the_config_and_build_a_model(env_id: str, tmp_path: Path) -> None:
     """Merged over each shipped config the way the zoo's objective merges them (``kwargs.update``), the
     sampler's draws build a valid model (the zoo builds it outside its pruning ``try``, so an invalid
@@ -191,6 +191,26 @@ def test_sampled_trials_keep_the_config_and_build_a_model(env_id: str, tmp_path:
             model.learn(300)
         model.env.close()
     assert convert_qigmn_params({"one_minus_gamma": 0.02})["gamma"] == pytest.approx(0.98)
+
+
+def test_a_planner_config_refuses_the_sampled_q_learning_levers(tmp_path: Path) -> None:
+    """MountainCar-v0's config plans (``planner_kwargs``); the sampler draws the Q-learning search space,
+    whose ``prior_scale`` the planner refuses, so ``-optimize`` stops at the first trial with an error
+    that names the key and the cause (decision: a clear stop rather than trials that silently ignore it)."""
+    import optuna
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    register()
+    exp = ExperimentManager(
+        Namespace(), "qigmn", "MountainCar-v0", str(tmp_path), eval_freq=-1, seed=0, verbose=0,
+        config=str(DEFAULT_CONFIG), optimize_hyperparameters=True,
+    )  # fmt: skip
+    exp.setup_experiment()
+    assert "planner_kwargs" in exp._hyperparams
+    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
+    kwargs = {**exp._hyperparams, **sample_qigmn_params(trial, 3, 1, {})}
+    with pytest.raises(ValueError, match="prior_scale=.*planner_kwargs replaces.*-optimize"):
+        QIGMN(env=exp.create_envs(1, no_log=True), **kwargs)
 
 
 def test_console_script_is_declared() -> None:

@@ -145,25 +145,26 @@ CartPole-v0:
     covariance_rate: min
 
 MountainCar-v0:
+  # Model-based (planner_kwargs; docs/design.md): per-action IGMN models of the dynamics, planned by value
+  # iteration on a grid, with R-max exploration. Q-learning with the IGMN never solved it (docs/tuning.md,
+  # MountainCar-v0); this entry solved 10/10 fresh tuning seeds at episode 0 (the planner sweep there).
   n_timesteps: !!float 1e5
   policy: IGMNPolicy
-  buffer_size: 200
-  gamma: 0.99
-  learning_rate: 0.5
-  beta: 0.3
-  delta: 0.1
-  q_init: 0.0
-  q_std_ini: 30.0
-  q_clip: [-100.0, 0.0]
-  novelty: state
-  posterior: state
-  exploration_initial_eps: 0.0
+  buffer_size: 1  # every transition reaches the dynamics models at once
+  gamma: 1.0  # a finite horizon of max_iterations sweeps; 0.99 solved one tuning seed of ten at 15, not 0
+  exploration_initial_eps: 0.0  # R-max explores
   exploration_final_eps: 0.0
-  freeze_threshold: -110.0
-  freeze_window: 3
-  igmn_kwargs:
-    missing_covariance: impute
-    covariance_rate: min
+  planner_kwargs:
+    delta: 0.05
+    beta: 0.1
+    target_std: 0.03
+    grid_size: 81
+    cells: 6  # 8 explored longer and solved later on the tuning seeds
+    min_visits: 1
+    optimistic_value: 0.0  # rewards are -1 per step: an untried pair looks like the goal
+    max_iterations: 300
+    replan_every: 50
+    lookahead: true
 
 Acrobot-v1:
   n_timesteps: !!float 1.5e5  # 300 full (500-step) episodes, the issue's 'within 300 episodes' (1e5 gave ~200)
