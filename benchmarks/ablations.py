@@ -5,7 +5,8 @@ hyperparameter changed, trained through rl_zoo3's ExperimentManager exactly as
 in ``benchmarks/episodes_to_solve.py`` (same recorder, same censoring) on seeds
 disjoint from the tuning and the reporting seeds (default 200-209).
 
-    python benchmarks/ablations.py --envs CartPole-v1 Acrobot-v1 --seeds 200-209 --max-episodes 200 --workers 2
+    python benchmarks/ablations.py --envs CartPole-v1 Acrobot-v1 MountainCar-v0 --seeds 200-209 \\
+        --max-episodes 200 --workers 2
     python benchmarks/ablations.py --report-only
 
 Writes ``docs/ablations.md``; per-run records go to ``benchmarks/results/ablations/``.
@@ -128,14 +129,41 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
+# A config entry with planner_kwargs (MountainCar-v0) is model-based: the Q-learning variants above do not
+# apply (QIGMN refuses most of them beside a planner), so its parts are ablated by these instead.
+PLANNER_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "config": ("the zoo config as is", {}),
+    "plan-cells-8": (
+        "8 bins per dim for the visit counts and rewards (the config has 6)",
+        {"planner_kwargs": {"cells": 8}},
+    ),
+    "plan-no-lookahead": (
+        "act on the grid's Q interpolated at the state, not one model step from it",
+        {"planner_kwargs": {"lookahead": False}},
+    ),
+    "plan-gamma-0.99": ("gamma 0.99 (warm-started plans) instead of 1", {"gamma": 0.99}),
+    "plan-no-rmax": (
+        "no R-max: an untried pair is worth -300, a failed horizon, instead of 0",
+        {"planner_kwargs": {"optimistic_value": -300.0}},
+    ),
+    "plan-delta-x2": ("dynamics components twice as wide (delta 0.1)", {"planner_kwargs": {"delta": 0.1}}),
+    "plan-grid-41": ("a 41 x 41 value grid instead of 81 x 81", {"planner_kwargs": {"grid_size": 41}}),
+}
+
+
+def variants_for(env_id: str, config: dict[str, Any]) -> dict[str, tuple[str, dict[str, Any]]]:
+    """The variant table that applies to the env's config entry: the planner's, or the Q-learning one."""
+    return PLANNER_VARIANTS if "planner_kwargs" in config[env_id] else VARIANTS
+
+
 def variant_hyperparams(env_id: str, name: str, config: dict[str, Any]) -> dict[str, Any]:
     """Overrides for the zoo's ``hyperparams`` (applied on top of the config entry)."""
     base = config[env_id]
-    _, change = VARIANTS[name]
+    _, change = variants_for(env_id, config)[name]
     out: dict[str, Any] = {}
     for key, value in change.items():
-        if key == "igmn_kwargs":
-            out["igmn_kwargs"] = {**base.get("igmn_kwargs", {}), **value}
+        if key in ("igmn_kwargs", "planner_kwargs"):
+            out[key] = {**base.get(key, {}), **value}
         elif key == "learning_rate" and isinstance(value, str):
             out[key] = value.format(lr=base.get("learning_rate", 0.5))  # 0.5: QIGMN's default rate
         elif key == "delta" and isinstance(value, str):
@@ -181,7 +209,11 @@ def _run(job: dict[str, Any], path: Path) -> dict[str, Any]:
 
 
 def write_report(
-    runs: list[dict[str, Any]], command: str, out: Path, same_as_config: dict[str, list[str]] | None = None
+    runs: list[dict[str, Any]],
+    command: str,
+    out: Path,
+    config: dict[str, Any],
+    same_as_config: dict[str, list[str]] | None = None,
 ) -> str:
     from episodes_to_solve import summarize
 
@@ -201,6 +233,7 @@ def write_report(
         "first window start they never reached, `>` marks a statistic that includes them), IQM with a 95%",
         "stratified-bootstrap CI (rliable), mean training return of the first and of the last 100 episodes.",
         "A row marked `= config` is a variant the config already uses (its runs are the config row's).",
+        "An env whose entry sets `planner_kwargs` (model-based, docs/design.md) gets the planner's variants.",
         "",
     ]
     for env_id in sorted({r["env"] for r in runs}):
@@ -213,7 +246,7 @@ def write_report(
             "| variant | change | solved | median | IQM [95% CI] | first 100 | last 100 | steps/s |",
             "|---|---|---|---|---|---|---|---|",
         ]
-        for name, (what, _) in VARIANTS.items():
+        for name, (what, _) in variants_for(env_id, config).items():
             v = [r for r in group if r["variant"] == name]
             if name in same_as_config.get(env_id, ()):
                 lines.append(f"| {name} | {what} | = config | | | | | |")
@@ -239,7 +272,10 @@ def write_report(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--envs", nargs="+", default=["CartPole-v1"])
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    every = list(dict.fromkeys([*VARIANTS, *PLANNER_VARIANTS]))
+    parser.add_argument(
+        "--variants", nargs="+", default=every, choices=every, help="each env runs those that apply to its entry"
+    )
     parser.add_argument("--seeds", nargs="+", default=["200-209"])
     parser.add_argument("--max-episodes", type=int, default=300)
     parser.add_argument("--workers", type=int, default=1)
@@ -253,10 +289,11 @@ def main() -> None:
     out_dir = ROOT / "benchmarks" / "results" / "ablations"
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
-    digests = {(e, n): config_digest(e, n, config) for e in args.envs for n in args.variants}
-    same_as_config = {e: [n for n in args.variants if is_noop(e, n, config)] for e in args.envs}
+    applicable = {e: [n for n in args.variants if n in variants_for(e, config)] for e in args.envs}
+    digests = {(e, n): config_digest(e, n, config) for e in args.envs for n in applicable[e]}
+    same_as_config = {e: [n for n in applicable[e] if is_noop(e, n, config)] for e in args.envs}
     for env_id in args.envs:
-        for name in args.variants:
+        for name in applicable[env_id]:
             if name in same_as_config[env_id]:
                 continue
             for seed in parse_seeds(args.seeds):
@@ -300,13 +337,13 @@ def main() -> None:
         r
         for r in runs
         if r["env"] in args.envs
-        and r["variant"] in args.variants
+        and r["variant"] in applicable[r["env"]]
         and r.get("config_digest") == digests.get((r["env"], r["variant"]))
     ]
     if not runs:
         sys.exit("no runs recorded")
     command = "python " + " ".join([os.path.relpath(sys.argv[0], ROOT), *sys.argv[1:]])
-    print(write_report(runs, command, Path(args.report), same_as_config))
+    print(write_report(runs, command, Path(args.report), config, same_as_config))
 
 
 if __name__ == "__main__":

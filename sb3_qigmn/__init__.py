@@ -1,6 +1,7 @@
 """sb3-qigmn: Q-learning with an Incremental Gaussian Mixture Network, as a Stable-Baselines3 algorithm."""
 
 from sb3_qigmn.igmn import IGMN
+from sb3_qigmn.planning import GridPlanner
 
 __version__ = "0.1.0"
 
@@ -22,4 +23,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'sb3_qigmn' has no attribute {name!r}")
 
 
-__all__ = ["IGMN", "IGMNPolicy", "LIFOReplayBuffer", "QIGMN"]
+__all__ = ["IGMN", "GridPlanner", "IGMNPolicy", "LIFOReplayBuffer", "QIGMN"]

@@ -64,8 +64,8 @@ class GridPlanner:
     grid_size : int, default=81
         Nodes per dim of the value grid (>= 2).
     cells : int, default=6
-        Bins per dim of the visit counts (exploration) and the reward table. Fewer bins, less exploring:
-        on MountainCar-v0 6 did better than 8 (docs/tuning.md).
+        Bins per dim of the visit counts (exploration) and the reward table. Fewer bins, less to explore
+        (docs/tuning.md compares 6 and 8 on MountainCar-v0).
     min_visits : int, default=1
         Tries of ``(action, cell)`` before it counts as known.
     optimistic_value : float, default=0.0
@@ -79,8 +79,8 @@ class GridPlanner:
         Transitions learned between plans.
     lookahead : bool, default=True
         Act on one step of the model from the state itself, ``r + gamma (1 - P(end)) V(model(s, a))``
-        (``n_actions`` recalls per query); False interpolates the grid's Q at the state instead (cheaper,
-        and worse on MountainCar-v0: docs/tuning.md).
+        (``n_actions`` recalls per query); False interpolates the grid's Q at the state instead (cheaper;
+        on MountainCar-v0 the two were not separated by the tuning seeds: docs/tuning.md).
     igmn_kwargs : dict, optional
         Further :class:`~sb3_qigmn.IGMN` options for the dynamics models.
     """

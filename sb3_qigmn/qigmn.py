@@ -61,6 +61,14 @@ _OFF_WITH_PLANNER = {
 }
 
 
+def _bounded_dims(space: spaces.Box) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The flattened ``low`` and ``high`` (float64) and a mask of the dims with both bounds finite and below 1e30."""
+    low = space.low.astype(np.float64).reshape(-1)
+    high = space.high.astype(np.float64).reshape(-1)
+    bounded = np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED)
+    return low, high, bounded
+
+
 def _resolve_policy_and_env(
     policy: str | type[BasePolicy] | GymEnv, env: GymEnv | str | None, aliases: dict[str, type[BasePolicy]]
 ) -> tuple[str | type[BasePolicy], GymEnv | str | None]:
@@ -492,11 +500,8 @@ class QIGMN(OffPolicyAlgorithm):
     def _build_planner(self) -> GridPlanner:
         """The GridPlanner of ``planner_kwargs`` over the observation box (ValueError if it is unbounded)."""
         assert isinstance(self.observation_space, spaces.Box) and self.planner_kwargs is not None
-        low = self.observation_space.low.astype(np.float64).reshape(-1)
-        high = self.observation_space.high.astype(np.float64).reshape(-1)
-        unbounded = np.flatnonzero(
-            ~(np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED))
-        )
+        low, high, bounded = _bounded_dims(self.observation_space)
+        unbounded = np.flatnonzero(~bounded)
         if unbounded.size:
             raise ValueError(
                 f"planner_kwargs needs a bounded observation space: dims {unbounded.tolist()} of "
@@ -525,9 +530,7 @@ class QIGMN(OffPolicyAlgorithm):
             if ranges.shape != (state_dim,) or not np.all(np.isfinite(ranges) & (ranges > 0)):
                 raise ValueError(f"obs_range must be {state_dim} positive finite numbers, got {self.obs_range!r}")
             return ranges
-        low = self.observation_space.low.astype(np.float64).reshape(-1)
-        high = self.observation_space.high.astype(np.float64).reshape(-1)
-        bounded = np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED)
+        low, high, bounded = _bounded_dims(self.observation_space)
         return np.where(bounded & (high > low), high - low, self.unbounded_range)
 
     def _build_estimator(self) -> IGMN:

@@ -50,3 +50,18 @@ def test_acrobot_config_solves_every_seed_within_the_target() -> None:
     solved = [run_one("qigmn", "Acrobot-v1", seed, 300, True, str(DEFAULT_CONFIG))["solved_at"] for seed in (0, 1, 2)]
     assert None not in solved, solved
     assert sorted(solved)[1] <= 10, solved
+
+
+@pytest.mark.slow
+def test_mountaincar_config_solves_every_seed_within_the_target() -> None:
+    """MountainCar-v0's targets on three fixed seeds (0-2; the planner was tuned on seeds 2031-2044): each
+    solves within 300 episodes, and the median seed within 10.
+
+    The config is model-based (``planner_kwargs``, docs/design.md): this checks the dynamics models, the
+    planner and R-max exploration end to end through the zoo config, about 30 s a seed.
+    """
+    solved = [
+        run_one("qigmn", "MountainCar-v0", seed, 300, True, str(DEFAULT_CONFIG))["solved_at"] for seed in (0, 1, 2)
+    ]
+    assert None not in solved, solved
+    assert sorted(solved)[1] <= 10, solved

@@ -151,7 +151,7 @@ MountainCar-v0:
   n_timesteps: !!float 1e5
   policy: IGMNPolicy
   buffer_size: 1  # every transition reaches the dynamics models at once
-  gamma: 1.0  # a finite horizon of max_iterations sweeps; 0.99 solved one tuning seed of ten at 15, not 0
+  gamma: 1.0  # a finite horizon of max_iterations sweeps; on seeds 2035-2044, 0.99 solved one seed at 15, not 0
   exploration_initial_eps: 0.0  # R-max explores
   exploration_final_eps: 0.0
   planner_kwargs:
@@ -159,7 +159,7 @@ MountainCar-v0:
     beta: 0.1
     target_std: 0.03
     grid_size: 81
-    cells: 6  # 8 explored longer and solved later on the tuning seeds
+    cells: 6  # chosen over 8 by a throwaway driver; sweep.py did not separate them (docs/tuning.md)
     min_visits: 1
     optimistic_value: 0.0  # rewards are -1 per step: an untried pair looks like the goal
     max_iterations: 300
