@@ -22,21 +22,20 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
-from sb3_qigmn import QIGMN  # noqa: E402
+from sb3_qigmn import IGMN, QIGMN  # noqa: E402
 
 
 def _slice_ranges(model: QIGMN, dims: list[int]) -> list[tuple[float, float]]:
     """Plot range per dim: finite space bounds, else the components' means +- 3 sigma."""
     low = model.observation_space.low.reshape(-1)
     high = model.observation_space.high.reshape(-1)
-    igmn = model.igmn
-    cov = np.linalg.inv(igmn.precisions_)
+    igmn = model.igmn  # a planner's box is bounded, so only a Q-IGMN reaches the else branch
     ranges = []
     for d in dims:
         if np.isfinite(low[d]) and np.isfinite(high[d]) and high[d] - low[d] < 1e6:
             ranges.append((float(low[d]), float(high[d])))
         else:
-            sd = np.sqrt(cov[:, d, d])
+            sd = np.sqrt(np.linalg.inv(igmn.precisions_)[:, d, d])
             ranges.append((float((igmn.means_[:, d] - 3 * sd).min()), float((igmn.means_[:, d] + 3 * sd).max())))
     return ranges
 
@@ -49,12 +48,12 @@ def plot_policy(
     names: list[str] | None = None,
     resolution: int = 200,
 ) -> Path:
-    if model.igmn is None:
-        raise ValueError("plot_policy draws the Q-IGMN's components; a planner_kwargs model has none")
-    igmn = model.igmn
+    igmn = model.igmn  # None for a planner_kwargs model: its policy is drawn, without components
     state_dim, n_actions = model.policy.state_dim, model.policy.n_actions
-    if fixed is None:
+    if fixed is None and igmn is not None:
         fixed = igmn.priors_ @ igmn.means_[:, :state_dim]
+    elif fixed is None:  # a planner's box is bounded: its centre
+        fixed = (model.observation_space.low.reshape(-1) + model.observation_space.high.reshape(-1)) / 2.0
     (x0, x1), (y0, y1) = _slice_ranges(model, dims)
     xs, ys = np.linspace(x0, x1, resolution), np.linspace(y0, y1, resolution)
     gx, gy = np.meshgrid(xs, ys)
@@ -75,6 +74,24 @@ def plot_policy(
         vmax=n_actions - 0.5,
         interpolation="nearest",
     )
+    if igmn is not None:
+        _draw_components(ax, igmn, dims, state_dim, colors)
+        title = f"greedy action and {igmn.n_components_} components (colour: preferred action)"
+    else:
+        title = f"greedy action of the planner ({model.n_components_} dynamics components, not drawn)"
+    labels = names or [f"state[{d}]" for d in dims]
+    ax.set(xlim=(x0, x1), ylim=(y0, y1), xlabel=labels[0], ylabel=labels[1], title=title)
+    handles = [plt.Line2D([], [], color=c, lw=6, alpha=0.6, label=f"action {a}") for a, c in enumerate(colors)]
+    ax.legend(handles=handles, fontsize=8, loc="upper right")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _draw_components(ax: plt.Axes, igmn: IGMN, dims: list[int], state_dim: int, colors: tuple) -> None:
+    """Each component's 2-sigma ellipse over the two dims, coloured by the action its mean Q prefers."""
     cov = np.linalg.inv(igmn.precisions_)[:, dims][:, :, dims]  # marginal over the two dims
     for k in range(igmn.n_components_):  # drawing, not learning: one patch per component
         eigval, eigvec = np.linalg.eigh(cov[k])
@@ -84,21 +101,6 @@ def plot_policy(
         ax.add_patch(
             Ellipse(igmn.means_[k, dims], width, height, angle=angle, fill=False, lw=1.2, color=colors[preferred])
         )
-    labels = names or [f"state[{d}]" for d in dims]
-    ax.set(
-        xlim=(x0, x1),
-        ylim=(y0, y1),
-        xlabel=labels[0],
-        ylabel=labels[1],
-        title=f"greedy action and {igmn.n_components_} components (colour: preferred action)",
-    )
-    handles = [plt.Line2D([], [], color=c, lw=6, alpha=0.6, label=f"action {a}") for a, c in enumerate(colors)]
-    ax.legend(handles=handles, fontsize=8, loc="upper right")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
 
 
 def main() -> None:
