@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from scipy.sparse import csr_matrix
 
-from sb3_qigmn.igmn import IGMN
+from sb3_qigmn.igmn import IGMN, all_finite
 
 __all__ = ["GridPlanner", "MAX_GRID_NODES"]
 
@@ -221,8 +221,17 @@ class GridPlanner:
         :param next_state: array of shape (d,): the true next state (the terminal one when ``terminated``)
         :param terminated: the episode ended in ``next_state`` (not a time-limit truncation)
         """
-        z = self._normalize(np.asarray(state, dtype=np.float64).reshape(1, -1))
-        z_next = self._normalize(np.asarray(next_state, dtype=np.float64).reshape(1, -1))
+        state = np.asarray(state, dtype=np.float64).reshape(1, -1)
+        next_state = np.asarray(next_state, dtype=np.float64).reshape(1, -1)
+        # Checked before anything is updated, so a bad transition leaves the planner as it was.
+        if state.shape[1] != self.dim or next_state.shape[1] != self.dim:
+            raise ValueError(f"expected states of {self.dim} dims, got {state.shape[1]} and {next_state.shape[1]}")
+        if not (isinstance(action, (int, np.integer)) and 0 <= action < self.n_actions):
+            raise ValueError(f"action must be an int in [0, {self.n_actions}), got {action!r}")
+        if not all_finite(state, next_state, np.asarray(reward, dtype=np.float64)):
+            raise ValueError("transition contains NaN or inf (state, next_state or reward)")
+        z = self._normalize(state)
+        z_next = self._normalize(next_state)
         self.models[action].learn(np.concatenate([z[0], z_next[0] - z[0]]), check_input=False)
         cell = self._cell_index(z, self.cells)[0]
         self.visits_[action, cell] += 1

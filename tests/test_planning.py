@@ -183,6 +183,25 @@ def test_bad_parameters_name_themselves(kwargs: dict, match: str) -> None:
         _planner(2, **kwargs)
 
 
+@pytest.mark.parametrize(
+    ("transition", "match"),
+    [
+        (([0.0, np.nan], 0, -1.0, [0.0, 0.0], False), "NaN or inf"),
+        (([0.0, 0.0], 0, np.inf, [0.0, 0.0], False), "NaN or inf"),
+        (([0.0, 0.0], 3, -1.0, [0.0, 0.0], False), "action"),
+        (([0.0, 0.0, 0.0], 0, -1.0, [0.0, 0.0], False), "dims"),
+    ],
+)
+def test_a_bad_transition_is_refused_and_changes_nothing(transition: tuple, match: str) -> None:
+    planner = _planner(2)
+    planner.learn(np.zeros(2), 1, -1.0, np.full(2, 0.1), False)
+    before = (planner.visits_.copy(), planner.models[0].n_components_, planner.n_learned_)
+    with pytest.raises(ValueError, match=match):
+        planner.learn(*transition)
+    assert np.array_equal(planner.visits_, before[0]) and planner.models[0].n_components_ == before[1]
+    assert planner.n_learned_ == before[2]
+
+
 def test_unbounded_box_and_bad_gamma_are_refused() -> None:
     with pytest.raises(ValueError, match="low/high.*finite"):
         GridPlanner(np.array([0.0, -np.inf]), np.array([1.0, 1.0]), 2, 0.9)
