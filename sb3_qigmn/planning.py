@@ -297,7 +297,10 @@ class GridPlanner:
         """
         if self.n_learned_ - self._learned_at_plan >= self.replan_every or (self.n_plans_ == 0 and self.n_learned_):
             self.plan()
-        z = self._normalize(np.asarray(states, dtype=np.float64).reshape(-1, self.dim))
+        states = np.asarray(states, dtype=np.float64).reshape(-1, self.dim)
+        if not all_finite(states):
+            raise ValueError("states contain NaN or inf")
+        z = self._normalize(states)
         cells = self._cell_index(z, self.cells)
         if self.lookahead:
             q = self._lookahead(z, cells)

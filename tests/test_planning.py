@@ -202,6 +202,11 @@ def test_a_bad_transition_is_refused_and_changes_nothing(transition: tuple, matc
     assert planner.n_learned_ == before[2]
 
 
+def test_q_values_refuse_non_finite_states() -> None:
+    with pytest.raises(ValueError, match="NaN or inf"):
+        _planner(2).q_values(np.array([[0.0, np.nan]]))
+
+
 def test_unbounded_box_and_bad_gamma_are_refused() -> None:
     with pytest.raises(ValueError, match="low/high.*finite"):
         GridPlanner(np.array([0.0, -np.inf]), np.array([1.0, 1.0]), 2, 0.9)
