@@ -249,24 +249,34 @@ class GridPlanner:
             out[a] = np.clip(z + change, 0.0, 1.0)
         return out
 
+    def _mean_reward(self, cells: np.ndarray) -> np.ndarray:
+        """Mean observed reward of each (action, coarse cell) in ``cells`` (n,): (n_actions, n); 0 if untried."""
+        return self.reward_sums_[:, cells] / np.maximum(self.visits_[:, cells], 1)
+
+    def _next_terms(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each action's predicted next state from normalized states ``z`` (n, d), as the grid sees it.
+
+        :return: the next states' interpolation corners and weights, each (n_actions * n, 2^d), rows in
+            (action, state) order, and the chance that each ends the episode, (n_actions * n,)
+        """
+        flat = self.predict_next(z).reshape(-1, self.dim)
+        nodes, weights = self._interpolation(flat)
+        fine = self._cell_index(flat, self.grid_size - 1)
+        return nodes, weights, self.next_ends_[fine] / np.maximum(self.next_visits_[fine], 1)
+
     # ------------------------------------------------------------ planning
     def plan(self) -> None:
         """Value iteration on the grid over the current model (the module docstring's equations)."""
         cells = self._cell_index(self._nodes, self.cells)
         known = self.visits_[:, cells] >= self.min_visits  # (A, N)
-        mean_reward = self.reward_sums_[:, cells] / np.maximum(self.visits_[:, cells], 1)
-        z_next = self.predict_next(self._nodes)  # (A, N, d)
-        flat = z_next.reshape(-1, self.dim)
-        nodes, weights = self._interpolation(flat)
-        fine = self._cell_index(flat, self.grid_size - 1)
-        p_end = self.next_ends_[fine] / np.maximum(self.next_visits_[fine], 1)  # (A * N,)
+        nodes, weights, p_end = self._next_terms(self._nodes)  # rows (A * N)
         # The discounted, interpolated transition matrix: row (a, node) holds gamma (1 - P(end)) times the
         # 2^d interpolation weights of that node's predicted next state. A sweep is then one sparse product.
         n_nodes = len(self._nodes)
         data = (self.gamma * (1.0 - p_end)[:, None] * weights).ravel()
         rows = np.repeat(np.arange(self.n_actions * n_nodes), weights.shape[1])
         transition = csr_matrix((data, (rows, nodes.ravel())), shape=(self.n_actions * n_nodes, n_nodes))
-        reward = mean_reward.ravel()
+        reward = self._mean_reward(cells).ravel()
         unknown = ~known.ravel()
         # Warm start from the last plan when gamma < 1 (a contraction: the same fixed point from any start,
         # in far fewer sweeps). With gamma = 1 the cap on sweeps is the horizon, so each plan starts at 0.
@@ -312,14 +322,10 @@ class GridPlanner:
 
     def _lookahead(self, z: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """One step of the model from the states themselves, then V interpolated: (n, n_actions)."""
-        z_next = self.predict_next(z)  # (A, n, d)
-        flat = z_next.reshape(-1, self.dim)
-        nodes, weights = self._interpolation(flat)
-        fine = self._cell_index(flat, self.grid_size - 1)
-        p_end = (self.next_ends_[fine] / np.maximum(self.next_visits_[fine], 1)).reshape(self.n_actions, -1)
+        nodes, weights, p_end = self._next_terms(z)
         v_next = (weights * self.values_[nodes]).sum(axis=1).reshape(self.n_actions, -1)
-        mean_reward = self.reward_sums_[:, cells] / np.maximum(self.visits_[:, cells], 1)
-        return (mean_reward + self.gamma * (1.0 - p_end) * v_next).T
+        p_end = p_end.reshape(self.n_actions, -1)
+        return (self._mean_reward(cells) + self.gamma * (1.0 - p_end) * v_next).T
 
     @property
     def n_components_(self) -> int:

@@ -49,7 +49,10 @@ _IGMN_KWARGS_SET_BY_QIGMN = {
     "sp_min": "use QIGMN(sp_min=...)",
 }
 # GridPlanner arguments that QIGMN sets from the env and its own gamma.
-_PLANNER_KWARGS_SET_BY_QIGMN = ("low", "high", "n_actions", "gamma")
+_PLANNER_KWARGS_SET_BY_QIGMN = dict.fromkeys(
+    ("low", "high", "n_actions", "gamma"),
+    "QIGMN sets it from the observation space, the action space or QIGMN(gamma=...)",
+)
 # Levers of the Q-learning path that planner_kwargs replaces, each with the value that means "off".
 _OFF_WITH_PLANNER = {
     "prior_scale": 0.0,
@@ -59,6 +62,21 @@ _OFF_WITH_PLANNER = {
     "restart_episodes": None,
     "exploration_hold_mu": None,
 }
+
+
+def _check_option_keys(name: str, options: dict[str, Any], target: type, label: str, set_here: dict[str, str]) -> None:
+    """ValueError for a key of the ``name`` dict that ``target.__init__`` does not take or that QIGMN sets.
+
+    :param label: the target as the message names it ("an IGMN")
+    :param set_here: keys QIGMN sets itself, each with the hint the message gives
+    """
+    accepted = set(inspect.signature(target.__init__).parameters) - {"self"}
+    for key in options:
+        if key in set_here:
+            raise ValueError(f"{name} key {key!r} is set by QIGMN itself: {set_here[key]}")
+        if key not in accepted:
+            allowed = sorted(accepted - set_here.keys())
+            raise ValueError(f"{name} key {key!r} is not {label} argument; {name} takes {allowed}")
 
 
 def _bounded_dims(space: spaces.Box) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -421,16 +439,7 @@ class QIGMN(OffPolicyAlgorithm):
         planner_kwargs = params["planner_kwargs"]
         if not isinstance(planner_kwargs, dict):
             raise ValueError(f"planner_kwargs must be a dict of GridPlanner options, got {planner_kwargs!r}")
-        accepted = set(inspect.signature(GridPlanner.__init__).parameters) - {"self"}
-        for key in planner_kwargs:
-            if key in _PLANNER_KWARGS_SET_BY_QIGMN:
-                raise ValueError(
-                    f"planner_kwargs key {key!r} is set by QIGMN itself (from the observation space, the "
-                    "action space and QIGMN(gamma=...))"
-                )
-            if key not in accepted:
-                allowed = sorted(accepted - set(_PLANNER_KWARGS_SET_BY_QIGMN))
-                raise ValueError(f"planner_kwargs key {key!r} is not a GridPlanner argument; it takes {allowed}")
+        _check_option_keys("planner_kwargs", planner_kwargs, GridPlanner, "a GridPlanner", _PLANNER_KWARGS_SET_BY_QIGMN)
         for name, off in _OFF_WITH_PLANNER.items():
             if params[name] != off:
                 raise ValueError(
@@ -463,14 +472,7 @@ class QIGMN(OffPolicyAlgorithm):
         Without it the mistake surfaces as a TypeError from inside ``_setup_model`` (or, for a
         misspelt key, only when the estimator is built), which names neither the cause nor the fix.
         """
-        accepted = set(inspect.signature(IGMN.__init__).parameters) - {"self"}
-        for key in igmn_kwargs:
-            if key in _IGMN_KWARGS_SET_BY_QIGMN:
-                hint = _IGMN_KWARGS_SET_BY_QIGMN[key]
-                raise ValueError(f"igmn_kwargs key {key!r} is set by QIGMN itself: {hint}")
-            if key not in accepted:
-                allowed = sorted(accepted - _IGMN_KWARGS_SET_BY_QIGMN.keys())
-                raise ValueError(f"igmn_kwargs key {key!r} is not an IGMN argument; igmn_kwargs takes {allowed}")
+        _check_option_keys("igmn_kwargs", igmn_kwargs, IGMN, "an IGMN", _IGMN_KWARGS_SET_BY_QIGMN)
 
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
@@ -776,18 +778,22 @@ class QIGMN(OffPolicyAlgorithm):
         if self.restart_episodes is not None:
             self.logger.record("train/n_restarts", self.n_restarts_)
 
+    def _stack_arrays(self, stack: StackContents) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A popped stack's raw states and next states, (n, state_dim) float64, and actions, (n,) int64."""
+        n = len(stack.rewards)
+        states = stack.observations.reshape(n, self.policy.state_dim).astype(np.float64)
+        next_states = stack.next_observations.reshape(n, self.policy.state_dim).astype(np.float64)
+        return states, next_states, stack.actions.reshape(n).astype(np.int64)
+
     def _learn_transitions(self, stack: StackContents) -> None:
         """``planner_kwargs``: the stack's transitions into the planner's models, each once (order is moot)."""
         assert self.planner is not None
-        n = len(stack.rewards)
-        states = stack.observations.reshape(n, -1).astype(np.float64)
-        next_states = stack.next_observations.reshape(n, -1).astype(np.float64)
-        actions = stack.actions.reshape(n).astype(np.int64)
-        for i in range(n):
+        states, next_states, actions = self._stack_arrays(stack)
+        for i in range(len(actions)):
             self.planner.learn(
                 states[i], int(actions[i]), float(stack.rewards[i]), next_states[i], bool(stack.terminated[i])
             )
-        self._n_updates += n
+        self._n_updates += len(actions)
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("planner/n_plans", self.planner.n_plans_)
         self.logger.record("igmn/n_components", self.planner.n_components_)
@@ -802,15 +808,13 @@ class QIGMN(OffPolicyAlgorithm):
         """
         assert self.igmn is not None
         state_dim, n_actions = self.policy.state_dim, self.policy.n_actions
-        n = len(stack.rewards)
-        states = stack.observations.reshape(n, state_dim).astype(np.float64)
-        next_states = stack.next_observations.reshape(n, state_dim).astype(np.float64)
+        states, next_states, actions = self._stack_arrays(stack)
+        n = len(actions)
         rewards = stack.rewards
         if self._vec_normalize_env is not None:  # the stack holds raw data, the policy sees normalized
             states = self._vec_normalize_env.normalize_obs(states)
             next_states = self._vec_normalize_env.normalize_obs(next_states)
             rewards = self._vec_normalize_env.normalize_reward(rewards)
-        actions = stack.actions.reshape(n).astype(np.int64)
         if self.separate_q_rate:
             alpha = float(self.lr_schedule(self._current_progress_remaining))
             IGMN._check_alpha(alpha)  # before any update: a bad schedule leaves the model as it was
