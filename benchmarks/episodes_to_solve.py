@@ -13,8 +13,8 @@ at the first window start it never reached (``episodes - 100 + 1``), never dropp
     python benchmarks/episodes_to_solve.py --envs CartPole-v1 --algos qigmn dqn ppo --seeds 100-109 --workers 2
     python benchmarks/episodes_to_solve.py --report-only --tag main    # rebuild docs/ from saved runs
 
-Per-run records go to ``benchmarks/results/<tag>/``; the report to
-``docs/results.md`` and ``docs/img/``.
+Per-run records go to ``benchmarks/results/<tag>.jsonl`` (one line per run, only what the report
+needs); the report to ``docs/results.md`` and ``docs/img/``.
 """
 
 from __future__ import annotations
@@ -48,6 +48,23 @@ TARGETS: dict[str, tuple[float, float | None]] = {
     "Acrobot-v1": (10, 0.9),
 }
 WITHIN, RATIO, MIN_SPS, SPS_ENV = 300, 10.0, 5000.0, "CartPole-v1"
+# The project's own algorithms and their zoo configs; every other algo reads the installed rl_zoo3's.
+ALGO_CONFIGS: dict[str, Path] = {
+    "qigmn": ROOT / "zoo_configs" / "qigmn.yml",
+    "igmn_planner": ROOT / "zoo_configs" / "igmn_planner.yml",
+}
+# Labels of the project's algorithms in the report (the planner is model-based, not the paper's Q-learning).
+OURS = {"qigmn": "Q-IGMN", "igmn_planner": "IGMNPlanner (model-based)"}
+
+
+def project_algo(env_id: str) -> str:
+    """The project algorithm whose zoo config has an entry for ``env_id`` (qigmn when none has)."""
+    import yaml
+
+    for algo, path in ALGO_CONFIGS.items():
+        if env_id in (yaml.safe_load(path.read_text()) or {}):
+            return algo
+    return "qigmn"
 
 
 def parse_seeds(tokens: list[str]) -> list[int]:
@@ -66,11 +83,13 @@ def parse_seeds(tokens: list[str]) -> list[int]:
 # One run
 # ---------------------------------------------------------------------------
 def _config_file(algo: str, env_id: str, workdir: Path, qigmn_config: Path) -> Path:
-    """The zoo YAML to read for (algo, env): ours for qigmn, the installed zoo's otherwise."""
+    """The zoo YAML to read for (algo, env): ours for the project's algorithms, the installed zoo's otherwise."""
     import yaml
 
     if algo == "qigmn":
         return qigmn_config
+    if algo in ALGO_CONFIGS:
+        return ALGO_CONFIGS[algo]
     import rl_zoo3
 
     zoo = yaml.safe_load((Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml").read_text())
@@ -148,10 +167,30 @@ def run_one(
     }
 
 
-def _run_to_file(job: dict[str, Any], path: Path) -> dict[str, Any]:
-    result = run_one(**job)
-    path.write_text(json.dumps(result))
-    return result
+# What a record keeps: the report's inputs (the per-episode lengths, steps and seconds are reduced to
+# the scalars derived from them when the run ends).
+RECORD_KEYS = (
+    "algo", "env", "seed", "threshold", "budget_steps", "max_episodes", "episodes", "solved_at", "steps_to_solve",
+    "seconds_to_solve", "total_steps", "total_seconds", "steps_per_second", "hyperparams", "returns",
+)  # fmt: skip
+
+
+def record_key(run: dict[str, Any]) -> tuple[str, str, int]:
+    return run["algo"], run["env"], int(run["seed"])
+
+
+def load_records(path: Path) -> dict[tuple[str, str, int], dict[str, Any]]:
+    """The records of a ``.jsonl`` file by (algo, env, seed); a later line replaces an earlier one."""
+    if not path.exists():
+        return {}
+    runs = (json.loads(line) for line in path.read_text().splitlines() if line.strip())
+    return {record_key(r): r for r in runs}
+
+
+def save_records(path: Path, records: dict[tuple[str, str, int], dict[str, Any]]) -> None:
+    """Rewrite ``path`` with one compact record per line, sorted by (algo, env, seed)."""
+    lines = [json.dumps({k: records[key][k] for k in RECORD_KEYS}) for key in sorted(records)]
+    path.write_text("\n".join(lines) + "\n")
 
 
 # ---------------------------------------------------------------------------
@@ -315,11 +354,12 @@ def target_lines(
     """
     rows = []
     for env_id in sorted(by_env):
-        if env_id not in TARGETS or "qigmn" not in by_env[env_id]:
+        ours = next((a for a in OURS if a in by_env[env_id]), None)
+        if env_id not in TARGETS or ours is None:
             continue
         median_target, fraction_target = TARGETS[env_id]
-        group = by_env[env_id]["qigmn"]
-        q = summaries[env_id, "qigmn"]
+        group = by_env[env_id][ours]
+        q = summaries[env_id, ours]
         median_ok = q["all_solved"] and q["median"] <= median_target
         cells = [
             f"{'' if q['all_solved'] else '>'}{format_median(q['median'])} (target <= {median_target:g}): "
@@ -341,7 +381,7 @@ def target_lines(
             cells.append(f"{sps:,.0f} (target >= {MIN_SPS:,.0f}): " + _verdict(sps >= MIN_SPS))
         else:
             cells.append("-")
-        rows.append(f"| {env_id} | " + " | ".join(cells) + " |")
+        rows.append(f"| {env_id} | {ours} | " + " | ".join(cells) + " |")
     if not rows:
         return []
     return [
@@ -351,10 +391,10 @@ def target_lines(
         f"Computed from the rows above. Solved within {WITHIN}: episodes before solve <= {WITHIN}. Ratio: the",
         "better baseline's median (more seeds solved, then smaller median) over Q-IGMN's; `<` / `>` mark bounds",
         "from censored medians. Steps/s as in the table. What was tried for each",
-        "target not met: [tuning.md](tuning.md).",
+        "target not met: [research/tuning.md](research/tuning.md).",
         "",
-        f"| env | Q-IGMN median | solved within {WITHIN} | vs better of DQN/PPO | steps/s |",
-        "|---|---|---|---|---|",
+        f"| env | algo | median | solved within {WITHIN} | vs better of DQN/PPO | steps/s |",
+        "|---|---|---|---|---|---|",
         *rows,
     ]
 
@@ -413,18 +453,13 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
                 f"| {_fmt(s['median_seconds'], 1)} | {s['steps_per_second']:,.0f} |"
             )
         images += plot_env(env_id, by_env[env_id], img_dir)
-    planned = sorted(
-        env_id
-        for env_id, algos in by_env.items()
-        if any("planner_kwargs" in r["hyperparams"] for r in algos.get("qigmn", []))
-    )
+    planned = sorted(env_id for env_id, algos in by_env.items() if "igmn_planner" in algos)
     if planned:
-        # The table must not pass a model-based result off as Q-learning (docs/design.md, planner_kwargs).
+        # The table must not pass a model-based result off as Q-learning (docs/design.md).
         lines += [
             "",
-            f"Q-IGMN's config for {', '.join(planned)} sets `planner_kwargs`: those rows are model-based (IGMN models",
-            "of the dynamics, planned by value iteration on a grid, with R-max exploration; docs/design.md), not",
-            "the paper's Q-learning. Every other Q-IGMN row is Q-learning.",
+            f"The igmn_planner rows ({', '.join(planned)}) are model-based: IGMN models of the dynamics, planned by",
+            "value iteration on a grid with R-max exploration (docs/qigmn.md), not the paper's Q-learning.",
         ]
     lines += target_lines(by_env, summaries)
     lines += ["", "Budgets and seeds per row:", ""]
@@ -456,7 +491,9 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path, img_dir: P
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--envs", nargs="+", default=["CartPole-v1", "CartPole-v0", "MountainCar-v0", "Acrobot-v1"])
-    parser.add_argument("--algos", nargs="+", default=["qigmn", "dqn", "ppo"])
+    parser.add_argument(
+        "--algos", nargs="+", default=["qigmn", "dqn", "ppo"], help="qigmn, igmn_planner, or any zoo algorithm"
+    )
     parser.add_argument("--seeds", nargs="+", default=["100-109"], help="e.g. 100-109 or 1 2 3")
     parser.add_argument(
         "--env-seeds", nargs="+", default=[], metavar="ENV=SEEDS", help="per-env seeds, e.g. Acrobot-v1=100-104"
@@ -464,22 +501,22 @@ def main() -> None:
     parser.add_argument("--max-episodes", type=int, default=1000)
     parser.add_argument("--no-stop-when-solved", action="store_true", help="train to the budget even once solved")
     parser.add_argument("--workers", type=int, default=1, help="parallel processes, one per (algo, env, seed)")
-    parser.add_argument("--tag", default="main", help="results go to benchmarks/results/<tag>/")
+    parser.add_argument("--tag", default="main", help="records go to benchmarks/results/<tag>.jsonl")
     parser.add_argument("--config", default=str(ROOT / "zoo_configs" / "qigmn.yml"), help="Q-IGMN zoo config")
     parser.add_argument("--report", default=str(ROOT / "docs" / "results.md"))
     parser.add_argument("--force", action="store_true", help="rerun runs whose record exists")
     parser.add_argument("--report-only", action="store_true", help="only rebuild the report from saved runs")
     args = parser.parse_args()
 
-    out_dir = ROOT / "benchmarks" / "results" / args.tag
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_path = ROOT / "benchmarks" / "results" / f"{args.tag}.jsonl"
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    records = load_records(out_path)
     env_seeds = {e: parse_seeds([s]) for e, s in (item.split("=") for item in args.env_seeds)}
-    jobs: list[tuple[dict[str, Any], Path]] = []
+    jobs: list[dict[str, Any]] = []
     for env_id in args.envs:
         for algo in args.algos:
             for seed in env_seeds.get(env_id, parse_seeds(args.seeds)):
-                path = out_dir / f"{algo}_{env_id}_{seed}.json"
-                if args.report_only or (path.exists() and not args.force):
+                if args.report_only or ((algo, env_id, seed) in records and not args.force):
                     continue
                 job = {
                     "algo": algo,
@@ -489,12 +526,12 @@ def main() -> None:
                     "stop_when_solved": not args.no_stop_when_solved,
                     "qigmn_config": args.config,
                 }
-                jobs.append((job, path))
+                jobs.append(job)
     start = time.time()
     if jobs:
         print(f"{len(jobs)} runs, {args.workers} worker(s)", flush=True)
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futures = {pool.submit(_run_to_file, job, path): job for job, path in jobs}
+            futures = {pool.submit(run_one, **job): job for job in jobs}
             for done, future in enumerate(as_completed(futures), 1):
                 job = futures[future]
                 try:
@@ -505,6 +542,8 @@ def main() -> None:
                         flush=True,
                     )
                     continue
+                records[record_key(r)] = r
+                save_records(out_path, records)  # after every run: a stopped benchmark keeps what it finished
                 status = f"solved at {r['solved_at']}" if r["solved_at"] is not None else "not solved"
                 print(
                     f"[{done}/{len(jobs)}] {r['algo']:>5} {r['env']:<15} seed {r['seed']:>4}: {status:<16} "
@@ -513,7 +552,7 @@ def main() -> None:
                     flush=True,
                 )
     wanted = {(a, e) for a in args.algos for e in args.envs}
-    runs = [json.loads(p.read_text()) for p in sorted(out_dir.glob("*.json"))]
+    runs = list(records.values())
     runs = [r for r in runs if (r["algo"], r["env"]) in wanted]
     if not runs:
         sys.exit("no runs recorded")

@@ -22,10 +22,11 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
-from sb3_qigmn import IGMN, QIGMN  # noqa: E402
+from sb3_qigmn import IGMN, QIGMN, IGMNPlanner  # noqa: E402
+from sb3_qigmn.common import StackAlgorithm  # noqa: E402
 
 
-def _slice_ranges(model: QIGMN, dims: list[int]) -> list[tuple[float, float]]:
+def _slice_ranges(model: StackAlgorithm, dims: list[int]) -> list[tuple[float, float]]:
     """Plot range per dim: finite space bounds, else the components' means +- 3 sigma."""
     low = model.observation_space.low.reshape(-1)
     high = model.observation_space.high.reshape(-1)
@@ -41,14 +42,14 @@ def _slice_ranges(model: QIGMN, dims: list[int]) -> list[tuple[float, float]]:
 
 
 def plot_policy(
-    model: QIGMN,
+    model: StackAlgorithm,
     dims: list[int],
     out: Path,
     fixed: np.ndarray | None = None,
     names: list[str] | None = None,
     resolution: int = 200,
 ) -> Path:
-    igmn = model.igmn  # None for a planner_kwargs model: its policy is drawn, without components
+    igmn = getattr(model, "igmn", None)  # an IGMNPlanner has none: its policy is drawn, without components
     state_dim, n_actions = model.policy.state_dim, model.policy.n_actions
     if fixed is None and igmn is not None:
         fixed = igmn.priors_ @ igmn.means_[:, :state_dim]
@@ -105,15 +106,19 @@ def _draw_components(ax: plt.Axes, igmn: IGMN, dims: list[int], state_dim: int, 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("model", help="a saved QIGMN .zip")
+    parser.add_argument("model", help="a saved QIGMN or IGMNPlanner .zip")
     parser.add_argument("--dims", type=int, nargs=2, default=[0, 1], help="the two state dims of the slice")
     parser.add_argument(
         "--fixed", type=float, nargs="+", help="values of all state dims (the slice dims are overwritten)"
     )
     parser.add_argument("--names", nargs=2, help="axis labels")
     parser.add_argument("-o", "--out", default="policy.png")
+    parser.add_argument(
+        "--algo", choices=["qigmn", "igmn_planner"], help="the model's algorithm (default: from the zoo log path)"
+    )
     args = parser.parse_args()
-    model = QIGMN.load(args.model)
+    algo = args.algo or ("igmn_planner" if "igmn_planner" in Path(args.model).parts else "qigmn")
+    model = (IGMNPlanner if algo == "igmn_planner" else QIGMN).load(args.model)
     fixed = None if args.fixed is None else np.asarray(args.fixed, dtype=float)
     print(plot_policy(model, args.dims, Path(args.out), fixed, args.names))
 

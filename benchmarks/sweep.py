@@ -72,7 +72,7 @@ def run(job: tuple[str, dict[str, Any], int, int, str]) -> dict[str, Any]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("configs", nargs="+", help="JSON objects of QIGMN keyword arguments")
+    parser.add_argument("configs", nargs="+", help="JSON objects of keyword arguments of the --model-class")
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("--seeds", nargs="+", default=["0-2"])
     parser.add_argument("--max-episodes", type=int, default=200)
@@ -80,7 +80,7 @@ def main() -> None:
     parser.add_argument(
         "--model-class",
         default="sb3_qigmn.QIGMN",
-        help="module.ClassName of a QIGMN (sub)class; benchmarks/ is importable (e.g. thaw_levers.ThawQIGMN)",
+        help="module.ClassName of the algorithm: sb3_qigmn.QIGMN, sb3_qigmn.IGMNPlanner or a subclass of one",
     )
     args = parser.parse_args()
     configs = [json.loads(c) for c in args.configs]

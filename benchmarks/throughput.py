@@ -51,7 +51,12 @@ def main() -> None:
         ("PPO", lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
         ("QIGMN (zoo config)", lambda: QIGMN("CartPole-v1", seed=args.seed, **_zoo_kwargs("CartPole-v1"))),
         # freeze_threshold below any return: frozen once 3 episodes are in, then acting only
-        ("QIGMN acting only", lambda: QIGMN("CartPole-v1", seed=args.seed, freeze_threshold=-1.0, freeze_window=3)),
+        (
+            "QIGMN acting only",
+            lambda: QIGMN(
+                "CartPole-v1", seed=args.seed, episode_control={"freeze_threshold": -1.0, "freeze_window": 3}
+            ),
+        ),
         (
             "DQN acting only",
             lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu", learning_starts=10**9),

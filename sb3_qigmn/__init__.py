@@ -5,22 +5,34 @@ from sb3_qigmn.planning import GridPlanner
 
 __version__ = "0.1.0"
 
+# The estimator is importable without torch / SB3 / gymnasium; the RL layer loads on first use.
+_LAZY = {
+    "QIGMN": "sb3_qigmn.qigmn",
+    "IGMNPolicy": "sb3_qigmn.policies",
+    "IGMNPlanner": "sb3_qigmn.planner",
+    "PlannerPolicy": "sb3_qigmn.planner",
+    "EpisodeControl": "sb3_qigmn.episode_control",
+    "RandomPrior": "sb3_qigmn.episode_control",
+    "LIFOReplayBuffer": "sb3_qigmn.buffers",
+}
+
 
 def __getattr__(name: str):
-    # The estimator is importable without torch / SB3 / gymnasium; the RL layer loads on first use.
-    if name == "QIGMN":
-        from sb3_qigmn.qigmn import QIGMN
+    if name in _LAZY:
+        import importlib
 
-        return QIGMN
-    if name == "IGMNPolicy":
-        from sb3_qigmn.policies import IGMNPolicy
-
-        return IGMNPolicy
-    if name == "LIFOReplayBuffer":
-        from sb3_qigmn.buffers import LIFOReplayBuffer
-
-        return LIFOReplayBuffer
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'sb3_qigmn' has no attribute {name!r}")
 
 
-__all__ = ["IGMN", "GridPlanner", "IGMNPolicy", "LIFOReplayBuffer", "QIGMN"]
+__all__ = [
+    "IGMN",
+    "EpisodeControl",
+    "GridPlanner",
+    "IGMNPlanner",
+    "IGMNPolicy",
+    "LIFOReplayBuffer",
+    "PlannerPolicy",
+    "QIGMN",
+    "RandomPrior",
+]

@@ -10,7 +10,13 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["SOLVE_THRESHOLDS", "EpisodeLog", "EpisodeRecorder", "episodes_before_solve"]
+__all__ = [
+    "SOLVE_THRESHOLDS",
+    "EpisodeLog",
+    "EpisodeRecorder",
+    "censored_episodes_before_solve",
+    "episodes_before_solve",
+]
 
 #: Gym's reward thresholds (mean over 100 consecutive episodes).
 SOLVE_THRESHOLDS: dict[str, float] = {
@@ -43,6 +49,21 @@ def episodes_before_solve(returns: Sequence[float], threshold: float, window: in
     # Tolerance for the rounding of the running mean (an exact 195.0 average must count).
     solved = np.flatnonzero(means >= threshold - 1e-9 * max(1.0, abs(threshold)))
     return int(solved[0]) if solved.size else None
+
+
+def censored_episodes_before_solve(
+    returns: Sequence[float], threshold: float, window: int = 100, budget_episodes: int | None = None
+) -> float:
+    """Episodes before solve, or for an unsolved run the first window start it never reached.
+
+    An unsolved run counts as ``max(len(returns), budget_episodes) - window + 1`` (at least 0): the
+    benchmark's censoring, with the budget in episodes when one is given, so that a run stopped early
+    by its step budget is not scored better than one that ran out its episodes.
+    """
+    solved = episodes_before_solve(returns, threshold, window)
+    if solved is not None:
+        return float(solved)
+    return float(max(max(len(returns), budget_episodes or 0) - window + 1, 0))
 
 
 @dataclass

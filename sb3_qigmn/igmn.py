@@ -20,23 +20,25 @@ order of appearance: (1) Mahalanobis distance, (2) likelihood, (3) posterior,
 
 Covariance recursion
 --------------------
-For one data point with posterior ``p`` and per-dimension rates ``w_i``
-(``w_i = p / sp`` by eq. (7); ``w_i = p * alpha`` for the ``alpha_dims`` as in
-the paper's mountain-car variant; ``w_i = 0`` for a missing entry), with
-``e = x - mu`` (eq. 6), ``dmu = w * e`` (eq. 8) and ``e* = (1 - w) * e``
-(eq. 10), the covariance moves to::
+For one data point with posterior ``p``, each component's covariance moves at one
+rate ``w``: ``w = p / sp`` by eq. (7), or with ``alpha_dims`` the smallest of the
+dims' rates (see "Mixed rates").  With ``e = x - mu`` (eq. 6, zero at a missing
+entry), ``dmu = w e`` and ``e* = (1 - w) e`` (eqs. 8 and 10 at that rate), the
+covariance moves to::
 
-    C_new = S C S + a a^T - b b^T,     S = diag(sqrt(1 - w))
+    C_new = S C S + a a^T - b b^T,     S = diag(sqrt(1 - w_i)),   a = sqrt(w) e*,   b = dmu
 
-``covariance_update="igmn"``: ``a = sqrt(w) * e*`` and ``b = dmu``.  With a
-common rate ``w`` this is the IGMN recursion
-``(1 - w) C + w e* e*^T - dmu dmu^T``; with per-dimension rates the cross terms
-decay by ``sqrt((1 - w_i)(1 - w_j))``, which keeps ``S C S`` positive definite.
-``covariance_update="exact"``: ``a = sqrt(w (1 - w)) * e`` and ``b = 0``: the
-exact exponentially weighted covariance, always positive definite.
+with ``w_i = w`` on every dim except a missing entry under
+``missing_covariance="keep"``, where ``w_i = 0``.  For a fully observed row this
+is the IGMN recursion ``(1 - w) C + w e* e*^T - dmu dmu^T``; at a missing entry the
+cross terms with the observed entries decay by ``sqrt(1 - w)``, which keeps
+``S C S`` positive definite.
 
 The precision follows by one Sherman-Morrison update (``a``) and one
-downdate (``b``), the log-determinant by the matrix-determinant lemma.
+downdate (``b``), the log-determinant by the matrix-determinant lemma.  When
+``S`` is the scalar ``sqrt(1 - w)`` (no entry kept at rate 0), ``a`` and ``b``
+are both parallel to ``e`` and the two steps collapse to one outer product of
+the ``Lam e`` already computed for eq. (1).
 
 Positive-definiteness rule
 --------------------------
@@ -48,35 +50,33 @@ this factor is at least ``min_shrink``; the factor is exactly the ratio by
 which the downdate shrinks the variance along its worst direction, so no
 direction shrinks by more than ``min_shrink`` in one step and the matrix stays
 symmetric positive definite.  That holds in exact arithmetic; against rounding
-at extreme condition numbers (diverging data), ``check_pd`` Cholesky-checks
-every updated component that the tracked log-determinant cannot certify and
-repairs a failing one (its eigenvalues clipped to at least 1e-12 of the
-largest).  The certificate: for the unit-diagonal scaling
+at extreme condition numbers (diverging data), a rounding guard checks the
+eigenvalues of every updated component that the tracked log-determinant cannot
+certify and repairs a failing one (its eigenvalues clipped to at least 1e-12 of
+the largest).  The certificate: for the unit-diagonal scaling
 ``R = D^-1/2 Lam D^-1/2`` (trace ``dim``), ``lambda_min(R) >= det(R) / dim^(dim-1)``;
-Cholesky is invariant to that scaling and succeeds in float64 when
+positive definiteness is invariant to that scaling and safe in float64 when
 ``lambda_min(R)`` is far above ``dim * eps``, so components with the bound
-above 1e-10 skip the factorisation (the well-conditioned common case).
+above 1e-10 skip the check (the well-conditioned common case).
 
 Variance floor
 --------------
-A constant rate (``alpha_dims``) applied to repeated identical values shrinks
-the covariance geometrically towards zero.  When a component's conditional
-precision on dimension ``i`` exceeds ``1 / (variance_floor * sigma_ini_i^2)``,
-the component is rescaled along ``i`` (a diagonal congruence ``D Lam D``,
-exact in precision form) so that it equals that bound.  The rule never fires on
-well-conditioned data.
+Repeated identical values shrink the covariance towards zero: an update at the
+component's mean scales it by ``1 - w`` (to ``1/n`` after ``n`` repeats at
+``w = 1/sp``, geometrically while a constant ``alpha`` rate is the smallest).
+When a component's conditional precision on dimension ``i`` exceeds
+``1 / (variance_floor * sigma_ini_i^2)``, the component is rescaled along ``i``
+(a diagonal congruence ``D Lam D``, exact in precision form) so that it equals
+that bound.  The rule never fires on well-conditioned data.
 
 Missing entries (NaN)
 ---------------------
 Posteriors and the novelty test use the marginal over the observed entries.
-Three covariance rules:
+Two covariance rules:
 
 * ``"keep"`` (default; the paper's "null values do not update IGMN
   parameters"): the entry gets rate 0, so its mean and variance are untouched
   and its covariances with the observed entries decay by ``sqrt(1 - w)``.
-* ``"mean"`` (an upstream RL variant): the entry is filled with the
-  component's own mean, so its row and column shrink by ``(1 - w)`` at every
-  update while its mean stays.
 * ``"impute"`` (online EM): the entry is filled, per component, with its
   conditional expectation given the observed entries,
   ``e_m = -Lam_mm^-1 Lam_mo e_o``.  The update is then an ordinary one with
@@ -87,9 +87,9 @@ Three covariance rules:
   covariance term ``w (1 - w) Cov(x_m | x_o)`` (with ``Cov = Lam_mm^-1``) is
   added on the missing block by a Woodbury step of size m, so the conditional
   variance of a missing entry does not collapse (without it, two Q-values
-  imputed from each other become perfectly correlated).  Unlike "keep" and
-  "mean", this preserves the regression of a missing entry on the observed
-  ones (measured in ``tests/test_igmn.py``).
+  imputed from each other become perfectly correlated).  Unlike "keep",
+  this preserves the regression of a missing entry on the observed ones
+  (measured in ``tests/test_igmn.py``).
 
 A new component created from a vector with missing entries takes, for those
 entries, the model's conditional mean given the observed ones (``mean_ini``
@@ -97,17 +97,18 @@ when the model is empty).
 
 Mixed rates
 -----------
-With ``alpha_dims``, ``covariance_rate="per_dim"`` scales the covariance by
-``S = diag(sqrt(1 - w_i))``, so cross terms decay at ``1 - sqrt((1-w_i)(1-w_j))``
-while a positive-definite increment can only add ``sqrt(w_i w_j)`` of
-``e_i e_j`` (Cauchy-Schwarz): with ``w_state = 1/sp -> 0`` the
-state/Q cross-covariance, hence the regression of Q on the state, fades like
-``sqrt(w_state / alpha)``.  ``covariance_rate="max"`` updates the covariance at
-the largest rate among the dims (one exact rank-one step) while each mean keeps
-its own rate, which keeps the cross-covariance alive; ``"min"`` does the same at
-the smallest rate: the covariance (hence the regression slope and the state
-representation) is then a long-run average while a fast alpha moves only the
-Q means, as in a table of values with a shared slope.
+With ``alpha_dims`` the dims of a component learn at two rates, ``p / sp``
+(eq. 7) and ``p * alpha``.  Each mean keeps its own rate, but the covariance is
+updated at the smallest of the dims' rates, as one rank-one step of the
+recursion above.  The covariance (hence the regression slope of the Q-values on
+the state, and the state representation) is then a long-run average while a
+fast ``alpha`` moves only the Q means, as in a table of values with a shared
+slope.  Scaling the covariance per dimension instead, by
+``S = diag(sqrt(1 - w_i))``, would decay the cross terms at
+``1 - sqrt((1 - w_i)(1 - w_j))`` while a positive-definite increment can only add
+``sqrt(w_i w_j)`` of ``e_i e_j`` (Cauchy-Schwarz): with ``w_state = 1/sp -> 0`` the
+state/Q cross-covariance, hence the regression of Q on the state, would fade
+like ``sqrt(w_state / alpha)``.
 """
 
 from __future__ import annotations
@@ -115,7 +116,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from functools import lru_cache
-from typing import Literal, NamedTuple
+from typing import Literal
 
 import numpy as np
 from scipy.stats import chi2
@@ -139,9 +140,7 @@ _ANY = np.logical_or.reduce
 _ONE = np.ones(1)  # the posterior of a single component; read-only
 _ONE.flags.writeable = False
 
-CovarianceUpdate = Literal["igmn", "exact"]
-MissingCovariance = Literal["keep", "mean", "impute"]
-CovarianceRate = Literal["per_dim", "max", "min"]
+MissingCovariance = Literal["keep", "impute"]
 
 
 # --------------------------------------------------------------------------
@@ -330,7 +329,6 @@ def _update_precisions_uniform(
     lam_e: np.ndarray,
     d2: np.ndarray,
     w: np.ndarray,
-    covariance_update: CovarianceUpdate,
     min_shrink: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """:func:`_update_precisions` when every dim of a component has the same rate ``w``.
@@ -349,7 +347,6 @@ def _update_precisions_uniform(
     d2 : ndarray of shape (K,)
         ``e^T Lam e``.
     w : ndarray of shape (K,)
-    covariance_update : {"igmn", "exact"}
     min_shrink : float
 
     Returns
@@ -360,27 +357,20 @@ def _update_precisions_uniform(
     keep = 1.0 - w
     d2s = d2 / keep  # e^T Lam_s e
     dim = precisions.shape[1]
-    if covariance_update == "igmn":
-        kappa2 = w * keep * keep  # |a|^2 / |e|^2 = w (1 - w)^2
-        q = kappa2 * d2s
-        # Lam_a e = u / (1 + q), so r = b^T Lam_a b = w^2 d2s / (1 + q).
-        one_q = 1.0 + q
-        w2 = w * w
-        r = w2 * d2s / one_q
-        r_max = 1.0 - min_shrink
-        clipped = None  # nothing to count unless the scalar test below fires
-        if _MAX(r) > r_max:  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
-            clipped = r > r_max
-            w2 = w2 * np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)
-            r = np.minimum(r, r_max)
-        coef = -kappa2 / one_q + w2 / (one_q**2 * (1.0 - r))
-        log_factor = np.log1p(q) + np.log1p(-r)
-    else:
-        kappa2 = w * keep
-        q = kappa2 * d2s
-        coef = -kappa2 / (1.0 + q)
-        log_factor = np.log1p(q)
-        clipped = None  # the exact update never needs the PD rule
+    kappa2 = w * keep * keep  # |a|^2 / |e|^2 = w (1 - w)^2
+    q = kappa2 * d2s
+    # Lam_a e = u / (1 + q), so r = b^T Lam_a b = w^2 d2s / (1 + q).
+    one_q = 1.0 + q
+    w2 = w * w
+    r = w2 * d2s / one_q
+    r_max = 1.0 - min_shrink
+    clipped = None  # nothing to count unless the scalar test below fires
+    if _MAX(r) > r_max:  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
+        clipped = r > r_max
+        w2 = w2 * np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)
+        r = np.minimum(r, r_max)
+    coef = -kappa2 / one_q + w2 / (one_q**2 * (1.0 - r))
+    log_factor = np.log1p(q) + np.log1p(-r)
     # Outer product first, then the scalar: keeps the matrix exactly symmetric.  (This operation order
     # is kept as it is: the committed benchmark records were produced with it, bit for bit.)
     u = lam_e / keep[:, None]
@@ -394,10 +384,11 @@ def _update_precisions(
     diff: np.ndarray,
     rate: np.ndarray,
     decay: np.ndarray,
-    covariance_update: CovarianceUpdate,
     min_shrink: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact precision / log-determinant update of ``C_new = S C S + a a^T - b b^T``.
+
+    With ``a = sqrt(w) (1 - w) e`` (eq. 10) and ``b = w e`` (eq. 8), ``w`` the covariance rate.
 
     Worked in the unscaled frame: with ``M = Lam``, ``a~ = S^-1 a``, ``b~ = S^-1 b``,
     ``u = M a~``, ``v = M b~`` (one batched matmul for both)::
@@ -416,11 +407,10 @@ def _update_precisions(
     diff : ndarray of shape (K, D)
         ``e = x - mu_old`` (eq. 6), zero at missing entries.
     rate : ndarray of shape (K, D)
-        Per-dimension learning rate ``w`` of the mean (eqs. 7/8).
+        Covariance rate ``w`` (eqs. 7/8), per dimension.
     decay : ndarray of shape (K, D)
         Rate by which the covariance is scaled, ``S = diag(sqrt(1 - decay))``;
-        equal to ``rate`` except at missing entries.
-    covariance_update : {"igmn", "exact"}
+        equal to ``rate`` except at missing entries (0 there under "keep").
     min_shrink : float
         Lower bound of the downdate factor (positive-definiteness rule).
 
@@ -434,12 +424,6 @@ def _update_precisions(
     keep = 1.0 - decay
     s = np.sqrt(keep)
     log_det = log_det + _SUM(np.log(keep), 1)  # log|S C S| = log|C| + sum log(1 - decay)
-    if covariance_update == "exact":
-        a_t = np.sqrt(rate * (1.0 - rate)) * diff / s
-        u = _matvec(precisions, a_t)
-        q = _SUM(a_t * u, 1)
-        core = precisions - (u[:, :, None] * u[:, None, :]) / (1.0 + q)[:, None, None]
-        return core / (s[:, :, None] * s[:, None, :]), log_det + np.log1p(q), np.zeros(len(q), dtype=bool)
     a_t = np.sqrt(rate) * (1.0 - rate) * diff / s  # S^-1 sqrt(w) e*  (eq. 10)
     b_t = rate * diff / s  # S^-1 dmu  (eq. 8)
     ab = np.empty((*a_t.shape, 2))  # [a~, b~] as columns, filled in place (np.stack costs more here)
@@ -583,7 +567,7 @@ def _repair_indefinite(precisions: np.ndarray, log_det: np.ndarray) -> tuple[np.
     """
     # No Cholesky shortcut: at condition numbers near 1/eps a factorisation can succeed on a matrix
     # whose smallest eigenvalue has already gone negative, which later breaks the inversion of the
-    # Q block in recall (MountainCar, covariance_rate="per_dim"). The eigenvalues decide.
+    # Q block in recall (seen on MountainCar). The eigenvalues decide.
     eigval, eigvec = np.linalg.eigh(precisions)
     floor = np.maximum(eigval[:, -1:], 1e-300) * 1e-12
     bad = (eigval <= floor).any(axis=1)
@@ -633,54 +617,11 @@ def _conditional_terms(
     return means[:, :n_in], means[:, n_in:], prec_i, log_det + lam_tt_log_det, regression, cond_cov
 
 
-def _moment_match(means: np.ndarray, covs: np.ndarray, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """One Gaussian with the mean and covariance of a weighted mixture (merging components).
-
-    Parameters
-    ----------
-    means : ndarray of shape (M, D)
-    covs : ndarray of shape (M, D, D)
-    sp : ndarray of shape (M,)
-        Posterior sums; the mixture weights are ``sp / sp.sum()``.
-
-    Returns
-    -------
-    mean : ndarray of shape (D,)
-    cov : ndarray of shape (D, D)
-        Law of total covariance: ``sum_k w_k (C_k + d_k d_k^T)``, ``d_k = mu_k - mean``.
-    sp : float
-        ``sp.sum()``.
-    """
-    total = float(sp.sum())
-    w = sp / total
-    mean = w @ means
-    d = means - mean
-    cov = np.einsum("k,kij->ij", w, covs) + np.einsum("k,ki,kj->ij", w, d, d)
-    return mean, 0.5 * (cov + cov.T), total
-
-
-class _Background(NamedTuple):
-    """A flat pseudo-component of the conditional (``IGMN(background_weight=...)``).
-
-    It enters the posteriors as one more component whose squared distance is always ``d2`` (a
-    fresh component's novelty boundary), with ``log_det`` = ``log|diag(sigma_ini**2)|`` over the
-    inputs and prior count ``weight``; ``mean`` and ``var``, shape (T,), are its targets'
-    ``mean_ini`` and ``sigma_ini**2``.
-    """
-
-    d2: float
-    log_det: float
-    weight: float
-    mean: np.ndarray
-    var: np.ndarray
-
-
 def _conditional(
     x_in: np.ndarray,
     terms: tuple[np.ndarray, ...],
     sp: np.ndarray,
     return_cov: bool,
-    background: _Background | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Mixture conditional mean (and covariance) of the targets given the inputs.
 
@@ -690,8 +631,6 @@ def _conditional(
     terms : output of :func:`_conditional_terms`
     sp : ndarray of shape (K,)
     return_cov : bool
-    background : _Background, optional
-        A K+1-th component with a constant input density and fixed targets.
 
     Returns
     -------
@@ -704,26 +643,14 @@ def _conditional(
     diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
     d2 = np.maximum(_SUM(np.matmul(diff, prec_i) * diff, 2), 0.0)  # (K, n)
     x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
-    post_bg = None
-    if background is not None:
-        # The background is a K+1-th column of the posteriors, at its fixed distance.
-        n = len(x_in)
-        d2_all = np.concatenate([d2.T, np.full((n, 1), background.d2)], axis=1)  # (n, K+1)
-        log_det_all, sp_all = np.append(log_det_i, background.log_det), np.append(sp, background.weight)
-        post = np.exp(_log_posteriors(d2_all, log_det_all[None], mu_i.shape[1], sp_all[None])).T  # (K+1, n)
-        post_bg, post = post[-1], post[:-1]
-    elif len(sp) == 1:
+    if len(sp) == 1:
         post = np.ones((1, len(x_in)))
     else:
         post = np.exp(_log_posteriors(d2.T, log_det_i[None], mu_i.shape[1], sp[None])).T  # (K, n)
     mean = _SUM(post[:, :, None] * x_t, 0)
-    if post_bg is not None:
-        mean += post_bg[:, None] * background.mean
     if not return_cov:
         return mean, None
     second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
-    if post_bg is not None:
-        second += post_bg[:, None, None] * (np.diag(background.var) + np.outer(background.mean, background.mean))
     cov = second - mean[:, :, None] * mean[:, None, :]
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
@@ -812,54 +739,26 @@ class IGMN:
         learning gate on the inputs as recall does (a mixture of experts), so
         a target never chooses which component learns it.
     alpha_dims : sequence of int, optional
-        Dims learned at the fixed rate ``w = p(j|x) * alpha`` instead of
-        ``p(j|x) / sp_j`` (the paper's separate rate for the Q-values).
+        Dims whose means learn at the fixed rate ``w = p(j|x) * alpha`` instead
+        of ``p(j|x) / sp_j`` (the paper's separate rate for the Q-values); the
+        covariance moves at the smallest of the dims' rates (see "Mixed rates").
     alpha : float, default=0.1
         Rate for ``alpha_dims``, in [0, 1).  May be changed between calls
         (an annealing schedule); 0 freezes those dims.
-    covariance_update : {"igmn", "exact"}, default="igmn"
-        ``"igmn"``: the paper's recursion ``(1-w) C + w e* e*^T - dmu dmu^T``
-        with the PD rule below.  ``"exact"``: exact exponentially weighted
-        covariance ``(1-w) C + w (1-w) e e^T``, positive definite by construction.
     min_shrink : float, default=0.1
         PD rule: lower bound in (0, 1) of the IGMN downdate factor, i.e. the
         fraction of variance a single update may leave along its worst direction.
     variance_floor : float, default=1e-8
         Conditional variance of dim ``i`` never falls below
         ``variance_floor * sigma_ini_i**2``.
-    missing_covariance : {"keep", "mean", "impute"}, default="keep"
+    missing_covariance : {"keep", "impute"}, default="keep"
         Covariance rule for missing (NaN) entries; see the module docstring.
-    covariance_rate : {"per_dim", "max", "min"}, default="per_dim"
-        With ``alpha_dims``: scale the covariance per dimension (cross terms
-        by the geometric mean), or update it at the largest / smallest of the
-        dims' rates while each mean keeps its own rate (see "Mixed rates").
     mean_ini : float or array-like of shape (dim,), default=0.0
         Value of entries no component informs: missing entries of a new
         component when the model is empty, and ``recall`` of an empty model.
-    background_weight : float, default=0.0
-        Beyond the paper: prior count ``w0 >= 0`` of a flat background pseudo-component in the
-        conditional (``recall``, and the missing entries of a new component).  Its input density
-        is that of a fresh component at its novelty boundary, ``N(d2 = chi2.ppf(1 - beta, I))``
-        with covariance ``diag(sigma_ini**2)`` over the I inputs; its targets are ``mean_ini``
-        with variance ``sigma_ini**2``.  Inputs far from every component then recall
-        ``mean_ini`` instead of the nearest component's extrapolation, and the pull fades as
-        the posterior sums ``sp`` of the nearby components grow (with an optimistic
-        ``mean_ini``: optimism in the face of uncertainty).  0 turns it off (the paper).
     max_components : int, optional
         Cap on the number of components; at the cap a novel point updates
         the existing components instead of creating one.
-    merge_threshold : float, optional
-        Beyond the paper (its section 6 names overlapping components as the cause of catastrophic
-        forgetting): :meth:`merge_overlapping` merges two components when each one's mean lies
-        within ``merge_threshold`` times the novelty threshold ``chi2.ppf(1 - beta, df)`` of the
-        other, in squared Mahalanobis distance over the novelty dims. 1 merges a pair exactly when
-        neither mean would be novel to the other component. None (default): never merge.
-    check_pd : bool, default=True
-        Rounding guard: Cholesky-check every updated precision (one batched
-        LAPACK call, O(K D^3 / 3)) and repair a component that rounding made
-        indefinite (eigenvalues clipped to >= 1e-12 of the largest).  The
-        update rules keep the matrices positive definite in exact arithmetic;
-        turn this off for the pure O(K D^2) update at high dimension.
     v_min, sp_min : float, optional
         Pruning (Algorithm 1 of the IGMN papers): after an update, components
         with age ``v > v_min`` and ``sp < sp_min`` are removed.  Off unless
@@ -877,8 +776,8 @@ class IGMN:
     priors_ : ndarray of shape (K,)
         ``sp_ / sp_.sum()`` (eq. 13).
     n_components_ : int
-    n_created_, n_pruned_, n_merged_, n_updates_, n_pd_clipped_, n_rejected_, n_repaired_ : int
-        Counters: components created, pruned and merged away, update steps, component
+    n_created_, n_pruned_, n_updates_, n_pd_clipped_, n_rejected_, n_repaired_ : int
+        Counters: components created and pruned, update steps, component
         updates whose downdate the PD rule shortened, component updates
         rejected as non-finite (overflowing data), and components repaired by
         the rounding guard.
@@ -894,18 +793,13 @@ class IGMN:
         posterior_dims: Sequence[int] | np.ndarray | None = None,
         alpha_dims: Sequence[int] | np.ndarray | None = None,
         alpha: float = 0.1,
-        covariance_update: CovarianceUpdate = "igmn",
         min_shrink: float = 0.1,
         variance_floor: float = 1e-8,
         missing_covariance: MissingCovariance = "keep",
-        covariance_rate: CovarianceRate = "per_dim",
         mean_ini: float | Sequence[float] | np.ndarray = 0.0,
-        background_weight: float = 0.0,
         max_components: int | None = None,
         v_min: float | None = None,
         sp_min: float | None = None,
-        merge_threshold: float | None = None,
-        check_pd: bool = True,
     ) -> None:
         self.dim = dim
         self.sigma_ini = sigma_ini
@@ -914,18 +808,13 @@ class IGMN:
         self.posterior_dims = posterior_dims
         self.alpha_dims = alpha_dims
         self.alpha = alpha
-        self.covariance_update = covariance_update
         self.min_shrink = min_shrink
         self.variance_floor = variance_floor
         self.missing_covariance = missing_covariance
-        self.covariance_rate = covariance_rate
         self.mean_ini = mean_ini
-        self.background_weight = background_weight
         self.max_components = max_components
         self.v_min = v_min
         self.sp_min = sp_min
-        self.merge_threshold = merge_threshold
-        self.check_pd = check_pd
         self._check_parameters()
         self.means_ = np.empty((0, dim))
         self.precisions_ = np.empty((0, dim, dim))
@@ -934,7 +823,6 @@ class IGMN:
         self.v_ = np.empty(0)
         self.n_created_ = 0
         self.n_pruned_ = 0
-        self.n_merged_ = 0
         self.n_updates_ = 0
         self.n_pd_clipped_ = 0
         self.n_rejected_ = 0
@@ -958,12 +846,8 @@ class IGMN:
             raise ValueError(f"sigma_ini must be finite and > 0, got {self.sigma_ini!r}")
         self._check_beta(self.beta)
         self._check_alpha(self.alpha)
-        if self.covariance_update not in ("igmn", "exact"):
-            raise ValueError(f"covariance_update must be 'igmn' or 'exact', got {self.covariance_update!r}")
-        if self.missing_covariance not in ("keep", "mean", "impute"):
-            raise ValueError(f"missing_covariance must be 'keep', 'mean' or 'impute', got {self.missing_covariance!r}")
-        if self.covariance_rate not in ("per_dim", "max", "min"):
-            raise ValueError(f"covariance_rate must be 'per_dim', 'max' or 'min', got {self.covariance_rate!r}")
+        if self.missing_covariance not in ("keep", "impute"):
+            raise ValueError(f"missing_covariance must be 'keep' or 'impute', got {self.missing_covariance!r}")
         if not 0.0 < self.min_shrink < 1.0:
             raise ValueError(f"min_shrink must be in (0, 1), got {self.min_shrink!r}")
         if not 0.0 < self.variance_floor < 1.0:
@@ -975,20 +859,10 @@ class IGMN:
         )
         if mean_ini.shape != (dim,) or not np.all(np.isfinite(mean_ini)):
             raise ValueError(f"mean_ini must be a finite scalar or have shape ({dim},), got {self.mean_ini!r}")
-        if not (
-            isinstance(self.background_weight, (float, int, np.floating, np.integer))
-            and math.isfinite(self.background_weight)
-            and self.background_weight >= 0.0
-        ):
-            raise ValueError(f"background_weight must be a finite number >= 0, got {self.background_weight!r}")
         if self.max_components is not None and (
             not isinstance(self.max_components, (int, np.integer)) or self.max_components < 1
         ):
             raise ValueError(f"max_components must be a positive integer or None, got {self.max_components!r}")
-        if self.merge_threshold is not None and not (
-            is_finite_real(self.merge_threshold) and self.merge_threshold > 0.0
-        ):
-            raise ValueError(f"merge_threshold must be a finite number > 0 or None, got {self.merge_threshold!r}")
         if (self.v_min is None) != (self.sp_min is None):
             raise ValueError("pruning needs both v_min and sp_min (or neither)")
         self._novelty_mask = _as_index_mask(self.novelty_dims, dim, "novelty_dims")
@@ -1281,8 +1155,8 @@ class IGMN:
             Posteriors ``p(j|x)`` (eq. 3).
         missing : ndarray of bool, shape (D,), or None
         lam_diff, d2 : ndarray of shape (K, D) and (K,), or None
-            ``Lam diff`` and ``diff^T Lam diff`` when already known; with a common
-            covariance rate they allow the single-outer-product update.
+            ``Lam diff`` and ``diff^T Lam diff``; known (and then used by the
+            single-outer-product update) unless the row has missing entries under "keep".
         """
         sp = self.sp_ + post  # eq. 5
         # One reduction for the common case of every component active (NaN-safe: min() NaN fails the test).
@@ -1317,6 +1191,12 @@ class IGMN:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """New parameters of the k updated components (arrays with leading dim k).
 
+        Each mean moves at its own rate; the covariance at one rate per component, the smallest of
+        its dims' rates (see "Mixed rates").  A fully observed row or an "impute" row has ``lam_diff``
+        and ``d2`` known and ``S`` a scalar, hence the single outer product of
+        :func:`_update_precisions_uniform`; only "keep" with missing entries (rate 0 there) takes
+        the general :func:`_update_precisions`.
+
         Returns
         -------
         delta_mu : ndarray of shape (k, D)
@@ -1324,60 +1204,37 @@ class IGMN:
         log_det : ndarray of shape (k,)
         clipped : ndarray of bool, shape (k,), or None (nothing clipped)
         """
-        impute = missing is not None and self.missing_covariance == "impute"
-        common = self._alpha_mask is None or self.covariance_rate != "per_dim"
-        if self._alpha_mask is None and (missing is None or impute):
-            # One rate p/sp for every dim (eq. 7): keep it a (k, 1) column, no (k, D) array needed.
-            w_cov = post / sp
-            rate = mean_rate = w_cov[:, None]
-        else:
-            rate = self._rates(post, sp)
-            mean_rate = rate
-            if missing is not None and not impute:
-                mean_rate = rate.copy()
-                mean_rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
+        if missing is None or self.missing_covariance == "impute":
+            assert lam_diff is not None and d2 is not None  # _learn_row computes both for these rows
             if self._alpha_mask is None:
-                w_cov = rate[:, 0]
+                # One rate p/sp for every dim (eq. 7): keep it a (k, 1) column, no (k, D) array needed.
+                w_cov = post / sp
+                rate = w_cov[:, None]
             else:
-                w_cov = _MAX(rate, 1) if self.covariance_rate == "max" else _MIN(rate, 1)
-        if common and lam_diff is not None and d2 is not None:
+                rate = self._rates(post, sp)
+                w_cov = _MIN(rate, 1)
             prec, new_log_det, clipped = _update_precisions_uniform(
-                precisions, log_det, lam_diff, d2, w_cov, self.covariance_update, self.min_shrink
+                precisions, log_det, lam_diff, d2, w_cov, self.min_shrink
             )
-            if impute:
+            if missing is not None:
                 # E-step term w (1 - w) Cov(x_m | x_o).  Lam e~ is zero on the missing block, so the
                 # block and the rank-one term do not interact: add the block correction to the result.
-                assert missing is not None
                 scaled = precisions / (1.0 - w_cov)[:, None, None]
                 coef = np.repeat((w_cov * (1.0 - w_cov))[:, None], int(missing.sum()), axis=1)
                 lam_mm = precisions[:, missing][:, :, missing]
                 blocked, new_log_det = _add_conditional_block(scaled, new_log_det, missing, lam_mm, coef)
                 prec = prec - (scaled - blocked)
-        else:
-            if common:
-                cov_rate = np.empty((len(w_cov), self.dim))
-                cov_rate[:] = w_cov[:, None]
-            else:
-                cov_rate = rate
-            decay = cov_rate
-            if missing is not None and self.missing_covariance == "keep":
-                decay = cov_rate.copy()
-                decay[:, missing] = 0.0
-            start, start_log_det = precisions, log_det
-            if impute:
-                assert missing is not None
-                s_ = np.sqrt(1.0 - decay)
-                start = precisions / (s_[:, :, None] * s_[:, None, :])  # S C S first
-                start_log_det = log_det + np.log(1.0 - decay).sum(1)
-                lam_mm = precisions[:, missing][:, :, missing]
-                block_rate = cov_rate[:, missing]
-                start, start_log_det = _add_conditional_block(
-                    start, start_log_det, missing, lam_mm, block_rate * (1.0 - block_rate)
-                )
-                decay = np.zeros_like(decay)  # already applied
-            prec, new_log_det, clipped = _update_precisions(
-                start, start_log_det, diff, cov_rate, decay, self.covariance_update, self.min_shrink
-            )
+            return rate * diff, prec, new_log_det, clipped
+        # "keep" with missing entries: rate 0 there, for the mean and for the covariance's scaling.
+        rate = self._rates(post, sp)
+        mean_rate = rate.copy()
+        mean_rate[:, missing] = 0.0  # an unobserved entry never pulls its mean
+        w_cov = rate[:, 0] if self._alpha_mask is None else _MIN(rate, 1)
+        cov_rate = np.empty((len(w_cov), self.dim))
+        cov_rate[:] = w_cov[:, None]
+        decay = cov_rate.copy()
+        decay[:, missing] = 0.0
+        prec, new_log_det, clipped = _update_precisions(precisions, log_det, diff, cov_rate, decay, self.min_shrink)
         return mean_rate * diff, prec, new_log_det, clipped
 
     def _commit_update(
@@ -1393,7 +1250,7 @@ class IGMN:
 
         ``idx`` None means all components.  Guards: the variance floor; a component
         whose new parameters are not finite (only reachable with overflowing data)
-        keeps its old ones (``n_rejected_``); the rounding guard (``check_pd``).
+        keeps its old ones (``n_rejected_``); the rounding guard (``n_repaired_``).
         The parameter arrays are replaced, never written into, and the cached
         recall terms are patched for the changed components only.
         """
@@ -1405,7 +1262,7 @@ class IGMN:
         else:
             finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
             all_finite = bool(finite.all())
-        if self.check_pd and all_finite:
+        if all_finite:
             bound = _log_pd_bound(diag, log_det)
             # One reduction for the common case; min() is NaN (so the test fails) if any bound is NaN.
             if not _MIN(bound) >= _LOG_PD_CERTIFICATE:
@@ -1463,8 +1320,7 @@ class IGMN:
                 terms = _conditional_terms(
                     self.means_[:, order], self.precisions_[:, order][:, :, order], self.log_det_covariances_, n_obs
                 )
-                background = self._background(order[:n_obs], order[n_obs:])
-                mean[missing] = _conditional(x[None, order[:n_obs]], terms, self.sp_, False, background)[0][0]
+                mean[missing] = _conditional(x[None, order[:n_obs]], terms, self.sp_, False)[0][0]
         self.means_ = np.concatenate([self.means_, mean[None]])
         self.precisions_ = np.concatenate([self.precisions_, self._prec_ini[None]])
         self.log_det_covariances_ = np.append(self.log_det_covariances_, self._log_det_ini)
@@ -1485,71 +1341,6 @@ class IGMN:
             self.sp_ = self.sp_[keep]
             self.v_ = self.v_[keep]
             self.n_pruned_ += int(remove.sum())
-
-    def merge_overlapping(self) -> int:
-        """Merge pairs of overlapping components (``merge_threshold``); a no-op when it is None.
-
-        Each component takes part in at most one merge per call, closest pairs first, so a
-        call is one O(K^2 d^2 + K D^3) pass; calling it again (QIGMN does after every stack)
-        continues where overlaps remain. A merged pair is replaced by the moment match of the
-        two-component mixture they form, weighted by their posterior sums: ``sp = sp_a + sp_b``,
-        ``mu = w_a mu_a + w_b mu_b`` and ``C = sum_k w_k (C_k + (mu_k - mu)(mu_k - mu)^T)``
-        with ``w_k = sp_k / sp``, the age the larger of the two.
-
-        Returns
-        -------
-        n_merged : int
-            Components removed by this call.
-        """
-        if self.merge_threshold is None or self.n_components_ < 2:
-            return 0
-        covs = np.linalg.inv(self.precisions_)  # (K, D, D)
-        pairs = self._overlapping_pairs(covs)
-        if not pairs:
-            return 0
-        means, sp, v = self.means_.copy(), self.sp_.copy(), self.v_.copy()
-        removed = np.zeros(self.n_components_, dtype=bool)
-        for a, b in pairs:
-            means[a], covs[a], sp[a] = _moment_match(means[[a, b]], covs[[a, b]], sp[[a, b]])
-            v[a] = max(v[a], v[b])
-            removed[b] = True
-        merged = np.array([a for a, _ in pairs])  # disjoint pairs: each index once
-        precisions = self.precisions_.copy()  # replaced, never written into: the recall cache relies on it
-        log_dets = self.log_det_covariances_.copy()
-        precisions[merged] = np.linalg.inv(covs[merged])
-        precisions[merged] = 0.5 * (precisions[merged] + np.swapaxes(precisions[merged], 1, 2))
-        log_dets[merged] = np.linalg.slogdet(covs[merged])[1]
-        keep = ~removed
-        self.means_, self.precisions_, self.log_det_covariances_ = means[keep], precisions[keep], log_dets[keep]
-        self.sp_, self.v_ = sp[keep], v[keep]
-        n_merged = int(removed.sum())
-        self.n_merged_ += n_merged
-        return n_merged
-
-    def _overlapping_pairs(self, covs: np.ndarray) -> list[tuple[int, int]]:
-        """Disjoint pairs ``(a, b)``, ``a < b``, closer than the merge threshold, closest first.
-
-        ``covs`` of shape (K, D, D) are the components' covariances.
-        """
-        nov = self._full_novelty_keep
-        df = int(nov.sum())
-        # The novelty-dims marginal of each component: its covariance block, inverted.
-        cov_nov = covs[:, nov][:, :, nov]  # (K, d, d)
-        prec_nov = np.linalg.inv(cov_nov)
-        mu = self.means_[:, nov]
-        diff = mu[None, :, :] - mu[:, None, :]  # diff[j, k] = mu_k - mu_j, (K, K, d)
-        d2 = np.einsum("jkn,jnm,jkm->jk", diff, prec_nov, diff)  # mu_k under component j
-        d2 = np.maximum(d2, d2.T)  # each mean must lie inside the other's boundary
-        limit = float(self.merge_threshold) * _novelty_threshold(float(self.beta), df)
-        rows, cols = np.nonzero(np.triu(d2 < limit, k=1))
-        pairs: list[tuple[int, int]] = []
-        used: set[int] = set()
-        for i in np.argsort(d2[rows, cols], kind="stable"):
-            a, b = int(rows[i]), int(cols[i])
-            if a not in used and b not in used:
-                pairs.append((a, b))
-                used.update((a, b))
-        return pairs
 
     # ------------------------------------------------------------------ recall
     def recall(
@@ -1588,23 +1379,11 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            background = self._background(slice(None, n_in), slice(n_in, None))
-            mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov, background)
+            mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov)
         if single:
             mean = mean[0]
             cov = cov[0] if cov is not None else None
         return (mean, cov) if return_cov else mean
-
-    def _background(self, inputs: np.ndarray | slice, targets: np.ndarray | slice) -> _Background | None:
-        """The background pseudo-component over ``inputs`` -> ``targets`` (indices or slices), or None when off."""
-        if self.background_weight == 0.0:
-            return None
-        input_var = self._sigma2[inputs]
-        boundary = _novelty_threshold(float(self.beta), input_var.size)  # a fresh component's novelty boundary
-        log_det = float(np.log(input_var).sum())
-        return _Background(
-            boundary, log_det, float(self.background_weight), self._mean_ini[targets], self._sigma2[targets]
-        )
 
     def _marginal_log_joint(self, X: np.ndarray) -> np.ndarray:
         """``log p(x_o|j) + log p(j)`` over each row's observed entries, shape (n, K)."""
@@ -1704,22 +1483,6 @@ class IGMN:
         state["_recall_cache"] = None  # derived data; keeps pickles small and comparable
         state["_masks_cache"] = {}
         return state
-
-    def __setstate__(self, state: dict) -> None:
-        state.setdefault("background_weight", 0.0)  # pickles from before the option: off, as they were
-        state.setdefault("merge_threshold", None)
-        state.setdefault("n_merged_", 0)
-        self.__dict__.update(state)
-        derived = {
-            "_checked_rates",
-            "_no_missing",
-            "_max_precision_min",
-            "_full_posterior_key",
-            "_masks_cache",
-            "_alpha_index",
-        }
-        if not derived <= state.keys():  # an earlier version's pickle: derive them
-            self._check_parameters()
 
     def __repr__(self) -> str:
         return f"IGMN(dim={self.dim}, beta={self.beta}, n_components={self.n_components_})"

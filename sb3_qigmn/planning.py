@@ -1,6 +1,6 @@
 """Model-based Q-values: per-action IGMN models of the dynamics, planned on a grid by value iteration.
 
-Beyond the paper. Q-IGMN's Q-learning never solved MountainCar-v0 (docs/tuning.md): the -110 window
+Beyond the paper. Q-IGMN's Q-learning never solved MountainCar-v0 (docs/research/tuning.md): the -110 window
 needs a near-optimal policy from the first episodes, and the Q of MountainCar is far from what a few
 Gaussian components can fit. Its dynamics are not: they are smooth in the state, so an IGMN regression
 of the state change, one per action, is accurate after a few episodes. This module plans on that
@@ -65,7 +65,7 @@ class GridPlanner:
         Nodes per dim of the value grid (>= 2).
     cells : int, default=6
         Bins per dim of the visit counts (exploration) and the reward table. Fewer bins, less to explore
-        (docs/tuning.md compares 6 and 8 on MountainCar-v0).
+        (docs/research/tuning.md compares 6 and 8 on MountainCar-v0).
     min_visits : int, default=1
         Tries of ``(action, cell)`` before it counts as known.
     optimistic_value : float, default=0.0
@@ -80,7 +80,7 @@ class GridPlanner:
     lookahead : bool, default=True
         Act on one step of the model from the state itself, ``r + gamma (1 - P(end)) V(model(s, a))``
         (``n_actions`` recalls per query); False interpolates the grid's Q at the state instead (cheaper;
-        on MountainCar-v0 the two were not separated by the tuning seeds: docs/tuning.md).
+        on MountainCar-v0 the two were not separated by the tuning seeds: docs/research/tuning.md).
     igmn_kwargs : dict, optional
         Further :class:`~sb3_qigmn.IGMN` options for the dynamics models.
     """

@@ -1,4 +1,4 @@
-"""IGMNPolicy: greedy action from Q-values recalled from the IGMN (paper, Algorithm 4)."""
+"""Policies that act greedily on Q-values computed in numpy: IGMNPolicy (paper, Algorithm 4)."""
 
 from __future__ import annotations
 
@@ -13,9 +13,8 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_qigmn.igmn import IGMN, all_finite
-from sb3_qigmn.planning import GridPlanner
 
-__all__ = ["IGMNPolicy", "check_spaces"]
+__all__ = ["ArrayQPolicy", "IGMNPolicy", "check_spaces"]
 
 
 def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
@@ -49,12 +48,10 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) ->
         )
 
 
-class IGMNPolicy(BasePolicy):
-    """Greedy policy over the Q-values the IGMN recalls from the state.
+class ArrayQPolicy(BasePolicy):
+    """Greedy policy over Q-values that a numpy model computes (no torch parameters).
 
-    The estimator itself is owned by :class:`~sb3_qigmn.QIGMN` (it is pickled
-    with the algorithm, not stored in a torch ``state_dict``) and attached here
-    with :meth:`set_estimator`.  The policy has no torch parameters.
+    Subclasses implement :meth:`_q_values` on validated states.
 
     :param observation_space: a Box observation space (flattened to the state vector)
     :param action_space: a Discrete action space
@@ -70,17 +67,83 @@ class IGMNPolicy(BasePolicy):
     ) -> None:
         check_spaces(observation_space, action_space)
         super().__init__(observation_space, action_space, **kwargs)
-        self.state_dim = int(np.prod(observation_space.shape))
+        self.state_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
+
+    def q_values(self, states: np.ndarray) -> np.ndarray:
+        """Q-values of each state.
+
+        :param states: array of shape (n, state_dim)
+        :return: array of shape (n, n_actions)
+        """
+        states = np.asarray(states, dtype=np.float64)
+        if not all_finite(states):
+            bad = np.flatnonzero(~np.isfinite(states).all(axis=1)).tolist()
+            raise ValueError(f"observation rows {bad} contain NaN or inf")
+        if states.ndim != 2 or states.shape[1] != self.state_dim:
+            raise ValueError(f"expected states of shape (n, {self.state_dim}), got shape {states.shape}")
+        return self._q_values(states)
+
+    def _q_values(self, states: np.ndarray) -> np.ndarray:
+        """Q-values of checked, finite float64 states, (n, state_dim) -> (n, n_actions)."""
+        raise NotImplementedError
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy actions, in numpy end to end (no tensor round trip on the hot path).
+
+        Same contract as ``BasePolicy.predict``: a single observation gives a 0-d action array, a
+        batch gives shape (n,). Exploration is added by the algorithm's ``predict``, as in DQN.
+        """
+        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
+            raise ValueError(
+                "You have passed a tuple to the predict() function instead of a Numpy array. "
+                "You are probably mixing Gym API with SB3 VecEnv API: `obs, info = env.reset()` (Gym) "
+                "vs `obs = vec_env.reset()` (SB3 VecEnv)."
+            )
+        if isinstance(observation, dict):
+            raise TypeError(f"{type(self).__name__} takes array observations, not dicts (see FlattenObservation)")
+        obs = np.asarray(observation)
+        vectorized = is_vectorized_observation(obs, self.observation_space)
+        actions = self.q_values(obs.reshape(-1, self.state_dim)).argmax(axis=1)
+        return (actions if vectorized else actions.squeeze(axis=0)), state
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        states = th.as_tensor(observation).reshape(-1, self.state_dim).cpu().numpy()
+        return th.as_tensor(np.argmax(self.q_values(states), axis=1))
+
+    def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
+        return self._predict(obs, deterministic=deterministic)
+
+
+class IGMNPolicy(ArrayQPolicy):
+    """Greedy policy over the Q-values the IGMN recalls from the state (plus the prior, if any).
+
+    The estimator is owned by :class:`~sb3_qigmn.QIGMN` (pickled with the algorithm, not stored in a
+    torch ``state_dict``) and attached here with :meth:`set_estimator`.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
         self.igmn: IGMN | None = None
         self.prior_weights: np.ndarray | None = None
-        self.planner: GridPlanner | None = None  # QIGMN(planner_kwargs=...): the Q-values are planned
 
     def set_estimator(self, igmn: IGMN, prior_weights: np.ndarray | None = None) -> None:
         """Attach the joint [state, Q] estimator (dim = state_dim + n_actions).
 
-        :param prior_weights: QIGMN's ``prior_scale`` weights ``W``, shape (n_actions, state_dim):
-            the Q-values become ``recall + states @ W.T``; None: the recall alone
+        :param prior_weights: the prior's weights ``W``, shape (n_actions, state_dim): the Q-values
+            become ``recall + states @ W.T``; None: the recall alone
         """
         if igmn.dim != self.state_dim + self.n_actions:
             raise ValueError(f"estimator has dim {igmn.dim}, expected {self.state_dim} + {self.n_actions}")
@@ -93,36 +156,10 @@ class IGMNPolicy(BasePolicy):
             )
         self.igmn = igmn
         self.prior_weights = prior_weights
-        self.planner = None
 
-    def set_planner(self, planner: GridPlanner) -> None:
-        """Attach a :class:`~sb3_qigmn.planning.GridPlanner`: the Q-values become its planned ones."""
-        if planner.dim != self.state_dim or planner.n_actions != self.n_actions:
-            raise ValueError(
-                f"planner has state dim {planner.dim} and {planner.n_actions} actions, "
-                f"expected {self.state_dim} and {self.n_actions}"
-            )
-        self.planner = planner
-        self.igmn = None
-        self.prior_weights = None
-
-    def q_values(self, states: np.ndarray) -> np.ndarray:
-        """Recalled Q-values (or the planner's, when one is attached).
-
-        :param states: array of shape (n, state_dim)
-        :return: array of shape (n, n_actions)
-        """
-        if self.igmn is None and self.planner is None:
+    def _q_values(self, states: np.ndarray) -> np.ndarray:
+        if self.igmn is None:
             raise RuntimeError("IGMNPolicy has no estimator attached: use it through QIGMN")
-        states = np.asarray(states, dtype=np.float64)
-        if not all_finite(states):
-            bad = np.flatnonzero(~np.isfinite(states).all(axis=1)).tolist()
-            raise ValueError(f"observation rows {bad} contain NaN or inf")
-        if states.ndim != 2 or states.shape[1] != self.state_dim:
-            raise ValueError(f"expected states of shape (n, {self.state_dim}), got shape {states.shape}")
-        if self.planner is not None:
-            return self.planner.q_values(states)
-        assert self.igmn is not None
         q = self.igmn.recall(states, self.state_dim, check_input=False)
         if self.prior_weights is not None:
             q = q + self.prior_values(states)
@@ -136,36 +173,3 @@ class IGMNPolicy(BasePolicy):
         """
         assert self.prior_weights is not None
         return states @ self.prior_weights.T
-
-    def predict(
-        self,
-        observation: np.ndarray | dict[str, np.ndarray],
-        state: tuple[np.ndarray, ...] | None = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = False,
-    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """Greedy actions, in numpy end to end (no tensor round trip on the hot path).
-
-        Same contract as ``BasePolicy.predict``: a single observation gives a
-        scalar action array, a batch gives shape (n,).  Exploration is added
-        by ``QIGMN.predict`` (epsilon-greedy), as in DQN.
-        """
-        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
-            raise ValueError(
-                "You have passed a tuple to the predict() function instead of a Numpy array. "
-                "You are probably mixing Gym API with SB3 VecEnv API: `obs, info = env.reset()` (Gym) "
-                "vs `obs = vec_env.reset()` (SB3 VecEnv)."
-            )
-        if isinstance(observation, dict):
-            raise TypeError("IGMNPolicy takes array observations, not dicts (see FlattenObservation)")
-        obs = np.asarray(observation)
-        vectorized = is_vectorized_observation(obs, self.observation_space)
-        actions = self.q_values(obs.reshape(-1, self.state_dim)).argmax(axis=1)
-        return (actions if vectorized else actions[0]), state
-
-    def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        states = th.as_tensor(observation).reshape(-1, self.state_dim).cpu().numpy()
-        return th.as_tensor(np.argmax(self.q_values(states), axis=1))
-
-    def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        return self._predict(obs, deterministic=deterministic)

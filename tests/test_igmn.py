@@ -18,33 +18,21 @@ DIM = 6
 
 OPTION_SETS = {
     "paper": {},
-    "exact": {"covariance_update": "exact"},
     "alpha": {"alpha_dims": [4, 5], "alpha": 0.3},
     "novelty-subset": {"novelty_dims": [0, 1, 2, 3]},
-    "missing-mean-rule": {"missing_covariance": "mean", "alpha_dims": [4, 5], "alpha": 0.2},
     "pd-tight": {"min_shrink": 0.5},
     "impute": {"missing_covariance": "impute"},
     "impute-alpha": {"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.3},
-    "impute-alpha-max": {
-        "missing_covariance": "impute",
-        "alpha_dims": [4, 5],
-        "alpha": 0.3,
-        "covariance_rate": "max",
-        "covariance_update": "exact",
-    },
-    "alpha-max": {"alpha_dims": [4, 5], "alpha": 0.3, "covariance_rate": "max"},
-    "impute-alpha-min": {"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.3, "covariance_rate": "min"},
     "q-learning": {
         "missing_covariance": "impute",
         "alpha_dims": [4, 5],
         "alpha": 0.3,
-        "covariance_rate": "min",
         "novelty_dims": [0, 1, 2, 3],
         "posterior_dims": [0, 1, 2, 3],
     },
     "posterior-subset": {"posterior_dims": [1, 2, 5]},
     # alpha dims that are not one contiguous block take the boolean-mask path instead of the slice
-    "alpha-split": {"alpha_dims": [1, 5], "alpha": 0.3, "covariance_rate": "min"},
+    "alpha-split": {"alpha_dims": [1, 5], "alpha": 0.3},
 }
 
 
@@ -60,7 +48,9 @@ def _stream(seed: int, n: int = 500, missing: bool = False) -> np.ndarray:
 
 
 def _twin_models(options: dict, **kw) -> tuple[IGMN, NaiveIGMN]:
-    return IGMN(DIM, 1.5, beta=0.05, **options, **kw), NaiveIGMN(DIM, 1.5, beta=0.05, **options, **kw)
+    # IGMN updates the covariance at the smallest of the dims' rates: the reference's covariance_rate="min".
+    naive = NaiveIGMN(DIM, 1.5, beta=0.05, covariance_rate="min", **options, **kw)
+    return IGMN(DIM, 1.5, beta=0.05, **options, **kw), naive
 
 
 def _assert_spd(prec: np.ndarray) -> None:
@@ -132,14 +122,13 @@ def test_uniform_fast_path_equals_general_path() -> None:
     w = np.array([0.5, 0.3, 0.05, 0.45])
     rate = np.repeat(w[:, None], DIM, axis=1)
     d2, lam_e = _mahalanobis(diff, prec)
-    for rule in ("igmn", "exact"):
-        got = list(_update_precisions_uniform(prec, log_det, lam_e, d2, w, rule, 0.1))
-        want = _update_precisions(prec, log_det, diff, rate, rate, rule, 0.1)
-        if got[2] is None:  # documented: None when no component was clipped
-            got[2] = np.zeros(len(w), dtype=bool)
-        for g, h in zip(got, want):
-            np.testing.assert_allclose(g, h, rtol=1e-10, atol=1e-12)
-        assert got[2].any() == (rule == "igmn")  # the PD rule fires here (w = 0.5, d2 large) only for igmn
+    got = list(_update_precisions_uniform(prec, log_det, lam_e, d2, w, 0.1))
+    want = _update_precisions(prec, log_det, diff, rate, rate, 0.1)
+    if got[2] is None:  # documented: None when no component was clipped
+        got[2] = np.zeros(len(w), dtype=bool)
+    for g, h in zip(got, want):
+        np.testing.assert_allclose(g, h, rtol=1e-10, atol=1e-12)
+    assert got[2].any()  # the PD rule fires here (w = 0.5, d2 large)
 
 
 def test_recall_one_component_is_the_exact_gaussian_conditional() -> None:
@@ -234,9 +223,8 @@ def test_novelty_on_subset_uses_its_degrees_of_freedom() -> None:
 # ---------------------------------------------------------------------------
 # Missing entries
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("rule", ["keep", "mean"])
-def test_missing_entry_does_not_move_its_mean(rule: str) -> None:
-    m = IGMN(3, 1.0, beta=1e-6, missing_covariance=rule)
+def test_missing_entry_does_not_move_its_mean() -> None:
+    m = IGMN(3, 1.0, beta=1e-6, missing_covariance="keep")
     m.partial_fit([[0.0, 0.0, 0.0], [0.5, -0.5, 1.0], [0.2, 0.1, -0.4]])
     before = m.means_.copy()
     var_before = np.linalg.inv(m.precisions_[0])[2, 2]
@@ -244,11 +232,7 @@ def test_missing_entry_does_not_move_its_mean(rule: str) -> None:
     assert m.means_[0, 2] == before[0, 2]
     assert m.means_[0, 0] != before[0, 0]
     var_after = np.linalg.inv(m.precisions_[0])[2, 2]
-    if rule == "keep":
-        np.testing.assert_allclose(var_after, var_before, rtol=1e-12)
-    else:  # the upstream fill-with-mean variant shrinks the unobserved variance by (1 - w)
-        w = 1.0 / m.sp_[0]
-        np.testing.assert_allclose(var_after, (1 - w) * var_before, rtol=1e-10)
+    np.testing.assert_allclose(var_after, var_before, rtol=1e-12)
 
 
 def test_new_component_fills_missing_with_conditional_mean() -> None:
@@ -263,14 +247,13 @@ def test_new_component_fills_missing_with_conditional_mean() -> None:
 # ---------------------------------------------------------------------------
 # 2. Statistical recovery
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("rule", ["igmn", "exact"])
-def test_single_gaussian_stream_recovers_mean_and_covariance(rule: str) -> None:
+def test_single_gaussian_stream_recovers_mean_and_covariance() -> None:
     rng = np.random.default_rng(11)
     L = rng.normal(size=(4, 4))
     C = L @ L.T + np.eye(4)
     mu = np.array([3.0, -2.0, 0.5, 10.0])
     X = rng.multivariate_normal(mu, C, size=5000)
-    m = IGMN(4, 2.0 * np.sqrt(np.diag(C)), beta=1e-6, covariance_update=rule).partial_fit(X)
+    m = IGMN(4, 2.0 * np.sqrt(np.diag(C)), beta=1e-6).partial_fit(X)
     assert m.n_components_ == 1
     est_cov = np.linalg.inv(m.precisions_[0])
     # The mean recursion with w = 1/sp is the running sample mean.
@@ -280,13 +263,12 @@ def test_single_gaussian_stream_recovers_mean_and_covariance(rule: str) -> None:
     np.testing.assert_allclose(est_cov, C, atol=0.06 * np.abs(C).max())
 
 
-@pytest.mark.parametrize(("rule", "sigma"), [("igmn", 3.0), ("exact", 1.0), ("exact", 2.0)])
-def test_three_separated_gaussians_give_three_components(rule: str, sigma: float) -> None:
+def test_three_separated_gaussians_give_three_components() -> None:
     rng = np.random.default_rng(0)
     centres = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 10.0]])
     X = np.concatenate([rng.normal(size=(2000, 3)) + c for c in centres])
     rng.shuffle(X)
-    m = IGMN(3, sigma, beta=1e-5, covariance_update=rule).partial_fit(X)
+    m = IGMN(3, 3.0, beta=1e-5).partial_fit(X)
     assert m.n_components_ == 3
     order = [int(np.argmin(np.linalg.norm(m.means_ - c, axis=1))) for c in centres]
     assert sorted(order) == [0, 1, 2]
@@ -321,8 +303,6 @@ def _streams(draw: st.DrawFn) -> tuple[dict, np.ndarray]:
     options = {
         "sigma_ini": sigma_scale,
         "beta": draw(st.sampled_from([1e-6, 0.01, 0.1, 0.5, 1.0])),
-        "covariance_update": draw(st.sampled_from(["igmn", "exact"])),
-        "missing_covariance": draw(st.sampled_from(["keep", "mean"])),
         "max_components": draw(st.sampled_from([None, 1, 5])),
     }
     if dim > 1 and draw(st.booleans()):
@@ -357,15 +337,14 @@ def test_precisions_stay_spd_and_finite(case: tuple[dict, np.ndarray]) -> None:
         assert np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))
 
 
-@pytest.mark.parametrize("rule", ["igmn", "exact"])
-def test_hundred_thousand_updates_stay_spd(rule: str) -> None:
+def test_hundred_thousand_updates_stay_spd() -> None:
     """1e5 updates mixing repeated points, a constant dim, tiny scales and a fixed rate that collapses variance."""
     rng = np.random.default_rng(0)
     n = 100_000
     X = rng.normal(size=(n, 4)) * 1e-6
     X[:, 1] = 2e-6  # constant dimension
     X[50_000:] = X[50_000]  # then the same point 50,000 times
-    m = IGMN(4, 1e-6, beta=0.01, alpha_dims=[3], alpha=0.5, covariance_update=rule, max_components=8)
+    m = IGMN(4, 1e-6, beta=0.01, alpha_dims=[3], alpha=0.5, max_components=8)
     m.partial_fit(X)
     _assert_spd(m.precisions_)
     assert np.all(np.isfinite(m.log_det_covariances_))
@@ -435,16 +414,10 @@ def test_bad_batch_is_rejected_before_any_row_is_learned() -> None:
         ({"alpha": 1.0, "alpha_dims": [5]}, "alpha"),
         ({"alpha_dims": [DIM]}, "alpha_dims"),
         ({"novelty_dims": [0, 0]}, "repeated"),
-        ({"covariance_update": "other"}, "covariance_update"),
         ({"missing_covariance": "zero"}, "missing_covariance"),
+        ({"missing_covariance": "mean"}, "missing_covariance"),
         ({"v_min": 5}, "sp_min"),
         ({"max_components": 0}, "max_components"),
-        ({"background_weight": -1.0}, "background_weight"),
-        ({"background_weight": float("nan")}, "background_weight"),
-        ({"background_weight": "1"}, "background_weight"),
-        ({"merge_threshold": 0.0}, "merge_threshold"),
-        ({"merge_threshold": float("inf")}, "merge_threshold"),
-        ({"merge_threshold": True}, "merge_threshold"),
     ],
 )
 def test_bad_parameters_raise(kwargs: dict, match: str) -> None:
@@ -523,13 +496,7 @@ def _half_missing_regression(seed: int = 0, n: int = 5000) -> tuple[np.ndarray, 
     return rows, test_s, test_s @ W.T + 10.0
 
 
-@pytest.mark.parametrize(
-    ("options", "max_rmse"),
-    [
-        ({"missing_covariance": "impute"}, 0.35),
-        ({"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.01, "covariance_rate": "max"}, 0.35),
-    ],
-)
+@pytest.mark.parametrize(("options", "max_rmse"), [({"missing_covariance": "impute"}, 0.35)])
 def test_imputation_recovers_the_regression_of_missing_targets(options: dict, max_rmse: float) -> None:
     """Targets observed half the time: "impute" keeps both regressions (target std ~3.8)."""
     rows, test_s, truth = _half_missing_regression()
@@ -538,16 +505,9 @@ def test_imputation_recovers_the_regression_of_missing_targets(options: dict, ma
     assert np.all(rmse < max_rmse), rmse
 
 
-@pytest.mark.parametrize(
-    "options",
-    [
-        {"missing_covariance": "keep"},
-        {"missing_covariance": "mean"},
-        {"missing_covariance": "impute", "alpha_dims": [4, 5], "alpha": 0.1, "covariance_rate": "per_dim"},
-    ],
-)
+@pytest.mark.parametrize("options", [{"missing_covariance": "keep"}])
 def test_rules_that_lose_the_regression_of_missing_targets(options: dict) -> None:
-    """Why "impute" and covariance_rate="max" exist: these rules shrink the regression (RMSE > 0.45)."""
+    """Why "impute" exists: "keep" shrinks the regression (RMSE > 0.45)."""
     rows, test_s, truth = _half_missing_regression()
     m = IGMN(6, np.r_[np.full(4, 2.0), 10.0, 10.0], beta=1e-9, max_components=1, **options).partial_fit(rows)
     rmse = np.sqrt(np.mean((m.recall(test_s) - truth) ** 2, axis=0))
@@ -649,217 +609,3 @@ def test_partial_updates_of_far_components_keep_cache_and_reference_exact() -> N
     assert fast.v_[-1] == naive.v_[-1]  # ages advance for skipped components too
     np.testing.assert_allclose(fast.precisions_, np.linalg.inv(naive.covariances_), rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(fast.means_, naive.means_, rtol=1e-8, atol=1e-12)
-
-
-def test_unpickles_a_model_saved_without_the_newer_cached_constants() -> None:
-    """A pickle from before the fast path's constants existed still loads and learns identically."""
-    rng = np.random.default_rng(4)
-    X = rng.normal(size=(60, DIM))
-    m = IGMN(DIM, 1.0, beta=0.05).partial_fit(X[:30])
-    state = m.__getstate__()
-    for key in (
-        "_checked_rates",
-        "_no_missing",
-        "_all_dims",
-        "_all_dims_key",
-        "_full_novelty_keep",
-        "_full_posterior_keep",
-        "_full_novelty_df",
-        "_full_posterior_n",
-        "_full_novelty_key",
-        "_full_posterior_key",
-        "_max_precision_min",
-        "background_weight",
-        "merge_threshold",
-        "n_merged_",
-    ):
-        del state[key]
-    old = IGMN.__new__(IGMN)
-    old.__setstate__(state)
-    for x in X[30:]:
-        old.learn(x)
-        m.learn(x)
-    np.testing.assert_array_equal(old.means_, m.means_)
-    np.testing.assert_array_equal(old.precisions_, m.precisions_)
-
-
-# ---------------------------------------------------------------------------
-# Background pseudo-component (beyond the paper)
-# ---------------------------------------------------------------------------
-def _background_density(sigma: np.ndarray, beta: float) -> float:
-    """Density of N(0, diag(sigma**2)) at squared Mahalanobis distance chi2.ppf(1 - beta, I), by scipy."""
-    n_in = len(sigma)
-    point = np.zeros(n_in)
-    point[0] = sigma[0] * np.sqrt(chi2.ppf(1.0 - beta, n_in))
-    return float(multivariate_normal(np.zeros(n_in), np.diag(sigma**2)).pdf(point))
-
-
-def test_background_recall_is_the_exact_mixture_with_a_flat_component() -> None:
-    sigma = np.array([1.5, 1.5, 1.0, 1.0, 3.0, 2.0])
-    mean_ini = np.array([0.0, 0.0, 0.0, 0.0, 8.0, -3.0])
-    w0, beta, n_in = 2.5, 0.05, 4
-    with_bg = IGMN(DIM, sigma, beta=beta, mean_ini=mean_ini, background_weight=w0)
-    plain = NaiveIGMN(DIM, sigma, beta=beta, mean_ini=mean_ini)
-    for x in _stream(seed=5):  # full rows: the background never enters learning
-        with_bg.learn(x)
-        plain.learn(x)
-    np.testing.assert_allclose(with_bg.means_, plain.means_, rtol=1e-9, atol=1e-9)
-    K = plain.n_components_
-    C, mu, sp = plain.covariances_, plain.means_, plain.sp_
-    rng = np.random.default_rng(3)
-    # rows near components and rows far from all of them, where the background must dominate
-    X = np.vstack([mu[rng.integers(K, size=4), :n_in] + rng.normal(scale=1.0, size=(4, n_in)), [[40.0, -40, 40, 0]]])
-    mean, cov = with_bg.recall(X, n_inputs=n_in, return_cov=True)
-    bg_density = w0 * _background_density(sigma[:n_in], beta)
-    for row, m, c in zip(X, mean, cov):
-        dens = np.array([multivariate_normal(mu[k, :n_in], C[k, :n_in, :n_in]).pdf(row) for k in range(K)])
-        weights = np.append(dens * sp, bg_density)
-        post = weights / weights.sum()
-        conds = [
-            mu[k, n_in:] + C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], row - mu[k, :n_in])
-            for k in range(K)
-        ] + [mean_ini[n_in:]]
-        covs = [
-            C[k, n_in:, n_in:] - C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], C[k, :n_in, n_in:])
-            for k in range(K)
-        ] + [np.diag(sigma[n_in:] ** 2)]
-        want = sum(p * x_t for p, x_t in zip(post, conds))
-        want_cov = sum(p * (S + np.outer(x_t, x_t)) for p, x_t, S in zip(post, conds, covs)) - np.outer(want, want)
-        np.testing.assert_allclose(m, want, rtol=1e-8, atol=1e-10)
-        np.testing.assert_allclose(c, want_cov, rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(mean[-1], mean_ini[n_in:], atol=1e-6)  # far from every component: the prior
-    without = IGMN(DIM, sigma, beta=beta, mean_ini=mean_ini).partial_fit(_stream(seed=5)).recall(X[-1], n_in)
-    assert np.abs(without - mean_ini[n_in:]).max() > 1.0  # ... where the plain mixture extrapolates
-
-
-def test_background_fades_as_a_component_accumulates_posterior_mass() -> None:
-    m = IGMN(2, [1.0, 5.0], beta=0.1, mean_ini=[0.0, 10.0], background_weight=1.0, max_components=1)
-    rng = np.random.default_rng(0)
-    gaps = []
-    for n in (1, 10, 1000):
-        while m.n_components_ == 0 or m.sp_[0] < n:
-            m.learn([rng.normal(scale=0.3), 0.0])  # the target is 0, the prior 10
-        gaps.append(abs(float(m.recall([0.0])[0]) - float(m.means_[0, 1])))
-    # at the component's centre the recall leaves the prior and approaches the component's own Q
-    assert gaps[0] > gaps[1] > gaps[2]
-    assert gaps[2] < 0.01 * gaps[0]
-
-
-def test_new_component_imputes_with_the_background() -> None:
-    sigma, mean_ini, w0, beta = np.array([1.0, 2.0]), np.array([0.0, 7.0]), 0.5, 0.5
-    m = IGMN(2, sigma, beta=beta, mean_ini=mean_ini, background_weight=w0)
-    m.learn([0.0, 1.0])  # one component at (0, 1), sp 1
-    m.learn([3.0, np.nan])  # novel: its missing entry is the mixture conditional with the background
-    assert m.n_components_ == 2
-    comp = multivariate_normal(0.0, 1.0).pdf(3.0)  # the first component's x0 marginal, sp = 1
-    bg = w0 * _background_density(sigma[:1], beta)
-    want = (comp * 1.0 + bg * 7.0) / (comp + bg)
-    np.testing.assert_allclose(m.means_[1, 1], want, rtol=1e-10)
-
-
-def test_zero_background_weight_is_the_paper_mixture_bit_for_bit() -> None:
-    a = IGMN(DIM, 1.5, beta=0.05, mean_ini=2.0, missing_covariance="impute")
-    b = IGMN(DIM, 1.5, beta=0.05, mean_ini=2.0, missing_covariance="impute", background_weight=0.0)
-    for x in _stream(seed=7, missing=True):
-        a.learn(x)
-        b.learn(x)
-    assert _state(a) == _state(b)
-    X = a.means_[:, :3] + 0.3
-    np.testing.assert_array_equal(a.recall(X, 3), b.recall(X, 3))
-
-
-# ---------------------------------------------------------------------------
-# Component merging (beyond the paper)
-# ---------------------------------------------------------------------------
-def _set_components(m: IGMN, means: np.ndarray, covs: np.ndarray, sp: np.ndarray) -> IGMN:
-    """Give ``m`` these components directly (covariance form in, precision form stored)."""
-    m.means_ = np.array(means, dtype=float)
-    prec = np.linalg.inv(covs)
-    m.precisions_ = 0.5 * (prec + np.swapaxes(prec, 1, 2))  # exactly symmetric, as IGMN keeps them
-    m.log_det_covariances_ = np.linalg.slogdet(covs)[1]
-    m.sp_ = np.array(sp, dtype=float)
-    m.v_ = np.arange(1.0, len(sp) + 1.0) * 10.0
-    return m
-
-
-def _random_spd(rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
-    a = rng.normal(size=(n, dim, dim))
-    return a @ np.swapaxes(a, 1, 2) / dim + 0.5 * np.eye(dim)
-
-
-def _mixture_moments(means: np.ndarray, covs: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and covariance of a Gaussian mixture by E[x] and E[x x^T] - E[x] E[x]^T."""
-    w = weights / weights.sum()
-    mean = sum(wk * mk for wk, mk in zip(w, means))
-    second = sum(wk * (ck + np.outer(mk, mk)) for wk, mk, ck in zip(w, means, covs))
-    return mean, second - np.outer(mean, mean)
-
-
-def test_merge_replaces_an_overlapping_pair_by_its_mixture_moments() -> None:
-    rng = np.random.default_rng(7)
-    covs = _random_spd(rng, 3, DIM)
-    means = np.vstack([np.zeros(DIM), 0.1 * rng.normal(size=DIM), np.full(DIM, 50.0)])  # 0 and 1 overlap
-    m = _set_components(IGMN(DIM, 1.0, beta=0.1, merge_threshold=1.0), means, covs, [3.0, 5.0, 2.0])
-    assert m.merge_overlapping() == 1
-    assert m.n_components_ == 2 and m.n_merged_ == 1
-    mean, cov = _mixture_moments(means[:2], covs[:2], np.array([3.0, 5.0]))
-    np.testing.assert_allclose(m.means_[0], mean, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.inv(m.precisions_[0]), cov, rtol=1e-10, atol=1e-12)
-    assert m.log_det_covariances_[0] == pytest.approx(np.linalg.slogdet(cov)[1], rel=1e-12)
-    np.testing.assert_array_equal(m.sp_, [8.0, 2.0])
-    np.testing.assert_array_equal(m.v_, [20.0, 30.0])  # the older age of the pair
-    np.testing.assert_allclose(np.linalg.inv(m.precisions_[1]), covs[2], rtol=1e-12)  # the far one untouched
-    _assert_spd(m.precisions_)
-
-
-def test_merge_needs_each_mean_inside_the_other_boundary() -> None:
-    """A wide component may contain a narrow one's mean without the converse: no merge."""
-    beta, limit = 0.1, chi2.ppf(0.9, 2)
-    covs = np.array([np.eye(2) * 100.0, np.eye(2) * 0.01])
-    means = np.array([[0.0, 0.0], [3.0, 0.0]])
-    d2_in_wide, d2_in_narrow = 9.0 / 100.0, 9.0 / 0.01  # direct Mahalanobis distances
-    assert d2_in_wide < limit < d2_in_narrow
-    m = _set_components(IGMN(2, 1.0, beta=beta, merge_threshold=1.0), means, covs, [1.0, 1.0])
-    assert m.merge_overlapping() == 0 and m.n_components_ == 2
-    m.merge_threshold = 1.01 * d2_in_narrow / limit  # now both distances are inside
-    assert m.merge_overlapping() == 1 and m.n_components_ == 1
-
-
-def test_merge_uses_the_novelty_marginal_and_its_chi2_threshold() -> None:
-    # Means 2.0 apart in dim 0 under unit covariance: d2 = 4 on dims {0} or {0, 1}, 0 on dim {1}.
-    covs, means = np.stack([np.eye(2)] * 2), np.array([[0.0, 0.0], [2.0, 0.0]])
-    for novelty_dims, df in (([0], 1), (None, 2)):
-        scale = 4.0 / chi2.ppf(0.9, df)  # the merge threshold at which d2 = 4 sits on the limit
-        for factor, merges in ((0.99, 0), (1.01, 1)):
-            m = IGMN(2, 1.0, beta=0.1, novelty_dims=novelty_dims, merge_threshold=factor * scale)
-            assert _set_components(m, means, covs, [1.0, 1.0]).merge_overlapping() == merges
-    # On dim 1 alone the means coincide: any threshold merges.
-    m = IGMN(2, 1.0, beta=0.1, novelty_dims=[1], merge_threshold=1e-6)
-    assert _set_components(m, means, covs, [1.0, 1.0]).merge_overlapping() == 1
-
-
-def test_merge_takes_the_closest_pair_first_and_each_component_once() -> None:
-    covs = np.stack([np.eye(1)] * 3)
-    means = np.array([[0.0], [0.3], [0.5]])  # 1-2 closest (0.2), then 0-1 (0.3), then 0-2
-    m = _set_components(IGMN(1, 1.0, beta=0.1, merge_threshold=1.0), means, covs, [1.0, 1.0, 1.0])
-    assert m.merge_overlapping() == 1  # 1 and 2 merge; 0 waits for the next call
-    np.testing.assert_allclose(m.means_[:, 0], [0.0, 0.4])
-    assert m.merge_overlapping() == 1 and m.n_components_ == 1
-    np.testing.assert_allclose(m.means_[0, 0], 0.8 / 3.0)  # (0 * 1 + 0.4 * 2) / 3
-    assert m.merge_overlapping() == 0
-
-
-def test_recall_after_a_merge_uses_the_merged_model() -> None:
-    m = IGMN(DIM, 1.5, beta=0.05, merge_threshold=50.0).partial_fit(_stream(seed=3, n=200))
-    x_in = _stream(seed=4, n=5)[:, :4]
-    before = m.recall(x_in, 4)  # fills the recall cache
-    assert m.merge_overlapping() > 0
-    fresh = pickle.loads(pickle.dumps(m))  # no cache
-    np.testing.assert_array_equal(m.recall(x_in, 4), fresh.recall(x_in, 4))
-    assert not np.allclose(m.recall(x_in, 4), before)
-
-
-def test_no_merge_threshold_never_merges() -> None:
-    X = _stream(seed=5, n=300)
-    m = IGMN(DIM, 1.5, beta=0.05).partial_fit(X)
-    assert m.merge_overlapping() == 0 and m.n_merged_ == 0

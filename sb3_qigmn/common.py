@@ -1,0 +1,240 @@
+"""What QIGMN and IGMNPlanner share: SB3's off-policy loop around a per-env stack, epsilon-greedy acting,
+and the checks that keep non-finite data out of the model."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
+from sb3_qigmn.igmn import all_finite
+from sb3_qigmn.policies import ArrayQPolicy, check_spaces
+
+__all__ = ["StackAlgorithm"]
+
+SelfStackAlgorithm = TypeVar("SelfStackAlgorithm", bound="StackAlgorithm")
+
+
+class StackAlgorithm(OffPolicyAlgorithm):
+    """An SB3 off-policy algorithm whose model learns each transition once, from a per-env stack.
+
+    Subclasses set ``policy_aliases`` (the first alias is the default policy) and implement
+    :meth:`_learn_stack`. Arguments as in :class:`~stable_baselines3.DQN`; ``policy`` may also be the
+    environment itself (``QIGMN("CartPole-v1")``).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {}
+    policy: ArrayQPolicy
+    replay_buffer: LIFOReplayBuffer
+    exploration_schedule: Schedule
+
+    def __init__(
+        self,
+        policy: str | type[BasePolicy] | GymEnv,
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule,
+        buffer_size: int,
+        gamma: float,
+        exploration_fraction: float,
+        exploration_initial_eps: float,
+        exploration_final_eps: float,
+        replay_order: ReplayOrder,
+        stats_window_size: int,
+        tensorboard_log: str | None,
+        policy_kwargs: dict[str, Any] | None,
+        verbose: int,
+        seed: int | None,
+        device: th.device | str,
+    ) -> None:
+        policy, env = self._resolve_policy_and_env(policy, env)
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=0,  # a stack is learned as soon as it is ready
+            batch_size=1,  # unused: every transition is learned once
+            tau=1.0,
+            gamma=gamma,
+            train_freq=(1, "step"),  # check the stacks after every env step
+            gradient_steps=1,
+            action_noise=None,
+            replay_buffer_class=LIFOReplayBuffer,
+            replay_buffer_kwargs={"order": replay_order},
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=None,  # checked below, with a TypeError that names the space
+            support_multi_env=True,
+        )
+        if self.env is not None:
+            try:
+                check_spaces(self.observation_space, self.action_space)
+            except TypeError:
+                self.env.close()
+                raise
+        self.exploration_fraction = exploration_fraction
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.replay_order = replay_order
+        self.exploration_rate = 0.0
+
+    @classmethod
+    def _resolve_policy_and_env(
+        cls, policy: str | type[BasePolicy] | GymEnv, env: GymEnv | str | None
+    ) -> tuple[str | type[BasePolicy], GymEnv | str | None]:
+        """Accept ``Algo(env)``, ``Algo("<Policy>", env)`` and ``Algo(env=..., policy=...)``.
+
+        A first argument that is an environment, or a string that is not a policy alias, is the
+        environment (with the default policy). A policy *class* (as ``load()`` passes) is always a
+        policy, and ``env=None`` is allowed.
+        """
+        default = next(iter(cls.policy_aliases))
+        if isinstance(policy, (gym.Env, VecEnv)):
+            if env is not None:
+                raise TypeError(f"{cls.__name__} got an environment as `policy` and another as `env`")
+            return default, policy
+        if isinstance(policy, str) and policy not in cls.policy_aliases:
+            if env is not None:
+                raise ValueError(f"Policy {policy!r} unknown: {cls.__name__}'s policy is {default!r}")
+            return default, policy
+        return policy, env
+
+    @staticmethod
+    def _check_common_hyperparameters(params: dict[str, Any], name: str) -> None:
+        """ValueError naming the first bad hyperparameter shared by both algorithms (before any env is built)."""
+        checks = {
+            "gamma": 0.0 <= params["gamma"] <= 1.0,
+            "exploration_fraction": 0.0 <= params["exploration_fraction"] <= 1.0,
+            "exploration_initial_eps": 0.0 <= params["exploration_initial_eps"] <= 1.0,
+            "exploration_final_eps": 0.0 <= params["exploration_final_eps"] <= 1.0,
+        }
+        for key, ok in checks.items():
+            if not ok:
+                raise ValueError(f"invalid {name} hyperparameter {key}={params[key]!r}")
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self.replay_buffer.seed(self.seed)
+        self.exploration_schedule = LinearSchedule(
+            self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction
+        )
+
+    # ----------------------------------------------------------------- acting
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy action (``deterministic=True``), else epsilon-greedy, one draw per env (as DQN)."""
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if deterministic or self.exploration_rate <= 0.0:
+            return actions, state
+        flat = np.atleast_1d(actions).copy()
+        explore = np.random.rand(len(flat)) < self.exploration_rate
+        if explore.any():
+            flat[explore] = np.random.randint(self.policy.n_actions, size=int(explore.sum()))
+        return flat.reshape(np.shape(actions)), state
+
+    def _current_exploration_rate(self) -> float:
+        """Epsilon for the next step: the schedule's (QIGMN makes it 0 while frozen)."""
+        return self.exploration_schedule(self._current_progress_remaining)
+
+    def _on_step(self) -> None:
+        """Update epsilon from its schedule, as DQN does."""
+        self.exploration_rate = self._current_exploration_rate()
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+    # ------------------------------------------------------ storing, checking
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        result = super()._setup_learn(*args, **kwargs)
+        if self._last_obs is not None and not np.all(np.isfinite(self._last_obs)):
+            raise ValueError("env.reset() returned a non-finite observation (NaN or inf)")
+        return result
+
+    def _store_transition(
+        self,
+        replay_buffer: LIFOReplayBuffer,  # type: ignore[override]
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray,  # type: ignore[override]
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """Refuse non-finite data before it reaches the stack, naming the step and env."""
+        # The per-env test only when an episode ended (its terminal observation is in infos) or the
+        # step's arrays are not all finite: all_finite is one reduction per array in the common case.
+        if dones.any() or not all_finite(new_obs, reward):
+            self._check_finite_transition(new_obs, reward, dones, infos)
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def _check_finite_transition(
+        self, new_obs: np.ndarray, reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
+    ) -> None:
+        """Raise a ValueError naming the env whose next (or terminal) observation or reward is not finite."""
+        for i in range(len(dones)):
+            obs_i = infos[i].get("terminal_observation") if dones[i] else None
+            obs_i = new_obs[i] if obs_i is None else obs_i
+            if not (np.all(np.isfinite(obs_i)) and np.isfinite(reward[i])):
+                what = "reward" if np.all(np.isfinite(obs_i)) else "observation"
+                raise ValueError(
+                    f"env {i} returned a non-finite {what} (NaN or inf) at step {self.num_timesteps}: "
+                    f"observation={np.asarray(obs_i).tolist()}, reward={float(reward[i])}. The transition was "
+                    "not stored; the model is unchanged (wrap the env in VecCheckNan to find the cause)."
+                )
+
+    # --------------------------------------------------------------- learning
+    def train(self, gradient_steps: int, batch_size: int) -> None:
+        """Learn every stack that is ready (full, or its episode ended), once, then empty it."""
+        for env_idx in self.replay_buffer.ready_envs():
+            self._learn_stack(int(env_idx), self.replay_buffer.pop(int(env_idx)))
+
+    def _learn_stack(self, env_idx: int, stack: StackContents) -> None:
+        """Learn one popped stack of env ``env_idx``."""
+        raise NotImplementedError
+
+    def _stack_arrays(self, stack: StackContents) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A popped stack's raw states and next states, (n, state_dim) float64, and actions, (n,) int64."""
+        n = len(stack.rewards)
+        states = stack.observations.reshape(n, self.policy.state_dim).astype(np.float64)
+        next_states = stack.next_observations.reshape(n, self.policy.state_dim).astype(np.float64)
+        return states, next_states, stack.actions.reshape(n).astype(np.int64)
+
+    def learn(
+        self: SelfStackAlgorithm,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfStackAlgorithm:
+        """SB3's ``learn``; TensorBoard runs are named after the class unless ``tb_log_name`` is given."""
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name or type(self).__name__,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    # ----------------------------------------------------------- persistence
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        # The policy has no parameters and no optimizer; the model is pickled with the other
+        # attributes (numpy arrays must stay out of the weights_only state_dict).
+        return ["policy"], []

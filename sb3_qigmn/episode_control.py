@@ -1,0 +1,219 @@
+"""Small objects QIGMN holds beside its estimator: the episode control and the randomized prior.
+
+Both are built from plain dicts (the zoo's YAML: ``episode_control: {freeze_threshold: 475.0, ...}``,
+``prior: {scale: 10.0}``), validate their own arguments and own their state, so the algorithm only
+asks them what to do at the end of an episode and what its new model's prior is.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from sb3_qigmn.igmn import is_finite_real
+
+__all__ = ["EpisodeControl", "EpisodeEvent", "RandomPrior", "as_episode_control", "as_prior"]
+
+
+@dataclass(frozen=True)
+class EpisodeEvent:
+    """What :meth:`EpisodeControl.end_episodes` decided: ``kind`` and why (for the verbose log)."""
+
+    kind: Literal["frozen", "unfrozen", "restart"]
+    reason: str
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1
+
+
+class EpisodeControl:
+    """The paper's early stop at a reward threshold (freeze), and two rules beyond it (thaw, restart).
+
+    All rules read the training returns (exploration included), so they see what the agent earns.
+
+    :param freeze_threshold: the paper's trick: once the mean of the last ``freeze_window`` training returns
+        reaches it, exploration stops and the estimator is no longer updated.
+    :param freeze_window: number of training episodes in that mean.
+    :param unfreeze_threshold: once frozen, learning (and exploration) resume when the mean of the last
+        ``freeze_window`` training returns falls below it; below ``freeze_threshold``. None: a freeze is
+        final, as in the paper.
+    :param unfreeze_margin: once frozen, learning also resumes when the mean of the ``n`` returns played
+        since the freeze falls below ``freeze_threshold - unfreeze_margin / sqrt(n)``: a few bad episodes
+        do not thaw a policy that holds on average, a policy frozen on one lucky episode is caught in the
+        end. The episode that froze the model is not in that mean. None: off.
+    :param restart_episodes: after this many training episodes in a row that end unfrozen, the algorithm
+        discards its estimator and builds a new one (a frozen episode resets the count). None: never.
+    :param restart_learns_episode: whether the new model learns the stacks under way (the episode that
+        ended the old model) before it acts; False drops them, so a new model plays its prior alone.
+    """
+
+    def __init__(
+        self,
+        freeze_threshold: float,
+        freeze_window: int = 100,
+        unfreeze_threshold: float | None = None,
+        unfreeze_margin: float | None = None,
+        restart_episodes: int | None = None,
+        restart_learns_episode: bool = True,
+    ) -> None:
+        self.freeze_threshold = float(freeze_threshold) if is_finite_real(freeze_threshold) else freeze_threshold
+        self.freeze_window = freeze_window
+        self.unfreeze_threshold = unfreeze_threshold
+        self.unfreeze_margin = unfreeze_margin
+        self.restart_episodes = restart_episodes
+        self.restart_learns_episode = restart_learns_episode
+        self._check_parameters()
+        self.frozen = False
+        self.n_restarts = 0
+        self._returns: deque[float] = deque(maxlen=freeze_window)  # the last freeze_window training returns
+        self._spell: list[float] = []  # returns played frozen since the last freeze (unfreeze_margin)
+        self._unfrozen_in_a_row = 0
+
+    def _check_parameters(self) -> None:
+        """ValueError naming the first bad argument."""
+        checks = {
+            "freeze_threshold": is_finite_real(self.freeze_threshold),
+            "freeze_window": _is_count(self.freeze_window),
+            # Below the freeze threshold, or the model would freeze and thaw on the same mean.
+            "unfreeze_threshold": self.unfreeze_threshold is None
+            or (is_finite_real(self.unfreeze_threshold) and self.unfreeze_threshold < self.freeze_threshold),
+            "unfreeze_margin": self.unfreeze_margin is None
+            or (is_finite_real(self.unfreeze_margin) and self.unfreeze_margin >= 0.0),
+            "restart_episodes": self.restart_episodes is None or _is_count(self.restart_episodes),
+            "restart_learns_episode": isinstance(self.restart_learns_episode, (bool, np.bool_)),
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(f"invalid EpisodeControl argument {name}={getattr(self, name)!r}")
+
+    def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
+        """Take the returns of the training episodes that just ended (in order) and say what follows.
+
+        The freeze and thaw rules are judged once on all of them, then each episode counts towards a
+        restart; a ``"restart"`` event asks the caller for a new model (and the rules judge that model
+        on its own returns only).
+        """
+        if not returns:
+            return []
+        for r in returns:
+            self._returns.append(float(r))
+            if self.frozen and self.unfreeze_margin is not None:
+                self._spell.append(float(r))
+        events = [event] if (event := self._judge()) is not None else []
+        for _ in returns:
+            self._unfrozen_in_a_row = 0 if self.frozen else self._unfrozen_in_a_row + 1
+            if self.restart_episodes is not None and self._unfrozen_in_a_row >= self.restart_episodes:
+                n = self._unfrozen_in_a_row
+                self._returns.clear()
+                self._unfrozen_in_a_row = 0
+                self.n_restarts += 1
+                events.append(EpisodeEvent("restart", f"{n} episode{'s' if n != 1 else ''} in a row unfrozen"))
+        return events
+
+    def _judge(self) -> EpisodeEvent | None:
+        """Freeze on the mean of the last ``freeze_window`` returns; thaw by either rule."""
+        if not self.frozen:
+            mean = self._mean_of_last()
+            if mean is not None and mean >= self.freeze_threshold:
+                self.frozen = True
+                return EpisodeEvent("frozen", f"mean return {mean:.1f} of the last {self.freeze_window}")
+            return None
+        reason = None
+        if self.unfreeze_threshold is not None:
+            mean = self._mean_of_last()
+            if mean is not None and mean < self.unfreeze_threshold:
+                reason = f"mean return {mean:.1f} of the last {self.freeze_window}"
+        if reason is None and self.unfreeze_margin is not None and self._spell:
+            n = len(self._spell)
+            spell_mean = float(np.mean(self._spell))
+            if spell_mean < self.freeze_threshold - self.unfreeze_margin / math.sqrt(n):
+                reason = f"mean return {spell_mean:.1f} of the {n} played frozen"
+        if reason is None:
+            return None
+        self.frozen = False  # the frozen policy stopped holding up: learn again
+        self._spell = []
+        return EpisodeEvent("unfrozen", reason)
+
+    def _mean_of_last(self) -> float | None:
+        """Mean of the last ``freeze_window`` training returns; None while fewer episodes have ended."""
+        if len(self._returns) < self.freeze_window:
+            return None
+        return float(np.mean(list(self._returns)))
+
+    def __repr__(self) -> str:
+        return f"EpisodeControl(freeze_threshold={self.freeze_threshold}, frozen={self.frozen})"
+
+
+class RandomPrior:
+    """A randomized prior function (Osband et al. 2018), beyond the paper.
+
+    The agent acts on and bootstraps from ``Q(s, a) = Q_igmn(s, a) + W_a . s`` over the raw observation,
+    with ``W`` of shape (n_actions, state_dim) drawn from ``N(0, scale**2)`` for every new model; the
+    IGMN learns the residual. A fresh IGMN recalls the same Q for every action (its greedy policy repeats
+    one action); with the prior each new model starts as a different random linear policy.
+
+    :param scale: std of the prior's weights, > 0.
+    :param features: indices into the flattened observation that the prior reads; ``W``'s other columns
+        are zero (drawn, then zeroed, so the chosen columns get the draws of the full prior). None: all.
+    """
+
+    def __init__(self, scale: float, features: Sequence[int] | None = None) -> None:
+        self.scale = scale
+        self.features = None if features is None else tuple(features)
+        if not (is_finite_real(scale) and scale > 0.0):
+            raise ValueError(f"invalid RandomPrior argument scale={scale!r}: a finite number > 0")
+        if self.features is not None and not (
+            self.features
+            and all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= 0 for i in self.features)
+            and len(set(self.features)) == len(self.features)
+        ):
+            raise ValueError(f"invalid RandomPrior argument features={features!r}: distinct indices >= 0")
+        self.scale = float(scale)
+
+    def check_state_dim(self, state_dim: int) -> None:
+        """ValueError when a feature index lies past the observation's last dim."""
+        if self.features is not None and max(self.features) >= state_dim:
+            raise ValueError(
+                f"invalid RandomPrior argument features={list(self.features)!r}: the observation has "
+                f"{state_dim} dims (indices 0 to {state_dim - 1})"
+            )
+
+    def draw(self, n_actions: int, state_dim: int) -> np.ndarray:
+        """``W``, shape (n_actions, state_dim), from numpy's global generator (which SB3 seeds)."""
+        weights = np.random.standard_normal((n_actions, state_dim)) * self.scale
+        if self.features is not None:
+            unread = np.ones(state_dim, dtype=bool)
+            unread[list(self.features)] = False  # a tuple would index dims, not entries
+            weights[:, unread] = 0.0
+        return weights
+
+    def __repr__(self) -> str:
+        return f"RandomPrior(scale={self.scale}, features={self.features})"
+
+
+def _from_dict(value: Any, cls: type, name: str) -> Any:
+    """``cls(**value)`` for a dict, the object itself, or None; a TypeError naming ``name`` otherwise."""
+    if value is None or isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        try:
+            return cls(**value)
+        except TypeError as exc:  # an unknown or missing key: name the dict, not the constructor
+            raise ValueError(f"invalid QIGMN {name}={value!r}: {exc}") from None
+    raise TypeError(f"QIGMN {name} must be a dict of {cls.__name__} arguments or a {cls.__name__}, got {value!r}")
+
+
+def as_episode_control(value: EpisodeControl | dict[str, Any] | None) -> EpisodeControl | None:
+    """The :class:`EpisodeControl` of QIGMN's ``episode_control`` argument (a dict, an object or None)."""
+    return _from_dict(value, EpisodeControl, "episode_control")
+
+
+def as_prior(value: RandomPrior | dict[str, Any] | None) -> RandomPrior | None:
+    """The :class:`RandomPrior` of QIGMN's ``prior`` argument (a dict, an object or None)."""
+    return _from_dict(value, RandomPrior, "prior")

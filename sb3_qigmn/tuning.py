@@ -1,0 +1,177 @@
+"""Hyperparameter search for the zoo launcher: a database study that survives a dead worker, and a
+data-efficiency objective.
+
+rl_zoo3's ``ExperimentManager`` hands ``--storage`` to Optuna as a bare string, so a trial whose worker
+died stays RUNNING for ever, and it scores a trial by one greedy evaluation. The launcher installs
+:class:`TuningExperimentManager` in its place (``rl_zoo3.train`` looks the class up by name), which
+
+- builds Optuna's ``RDBStorage`` for a database URL with a heartbeat, and a
+  ``RetryHeartbeatStaleTrialCallback`` that fails a stale trial and queues it again with its parameters;
+- lays nested dicts the sampler draws (``prior``, ``episode_control``, ``igmn_kwargs``) over the
+  config's dicts instead of replacing them;
+- with ``objective="episodes"``, scores a trial by Gym's episodes-before-solve over several seeds.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import optuna
+from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from rl_zoo3 import hyperparams_opt
+from rl_zoo3.exp_manager import ExperimentManager
+from rl_zoo3.utils import ALGOS
+
+from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, censored_episodes_before_solve
+
+__all__ = ["HeartbeatStorage", "TuningExperimentManager", "TuningOptions", "is_database_url", "merge_draw"]
+
+#: URL schemes Optuna's RDBStorage (SQLAlchemy) takes; anything else (a ``.log`` path) is the zoo's business.
+_DATABASE_SCHEMES = ("postgresql", "mysql", "sqlite", "oracle", "mssql")
+
+
+@dataclass
+class TuningOptions:
+    """What the launcher's own flags set (see ``sb3-qigmn train --help`` and the README).
+
+    :param heartbeat_interval: seconds between a running trial's heartbeats (database storages).
+    :param grace_period: seconds without a heartbeat after which a trial counts as dead.
+    :param max_retry: times a dead worker's trial is queued again (with the same parameters).
+    :param objective: ``"eval"`` (the zoo's: mean greedy return of its periodic evaluations) or
+        ``"episodes"``: minus the mean episodes-before-solve over ``seeds`` runs.
+    :param seeds: runs per trial with ``"episodes"`` (seeds ``seed``, ``seed + 1``, ... of ``--seed``).
+    :param max_episodes: budget of each run with ``"episodes"``; an unsolved run is censored there.
+    """
+
+    heartbeat_interval: int = 60
+    grace_period: int = 120
+    max_retry: int = 3
+    objective: str = "eval"
+    seeds: int = 3
+    max_episodes: int = 300
+
+
+def is_database_url(storage: object) -> bool:
+    """Whether ``storage`` is a SQLAlchemy database URL (``postgresql+psycopg://...``, ``sqlite:///...``)."""
+    if not isinstance(storage, str) or "://" not in storage:
+        return False
+    return storage.split("://", 1)[0].split("+", 1)[0] in _DATABASE_SCHEMES
+
+
+class HeartbeatStorage(RDBStorage):
+    """Optuna's RDBStorage, passed through rl_zoo3's storage handling.
+
+    rl_zoo3 tests ``storage.endswith(".log")`` to pick its journal storage and otherwise hands the
+    value to ``optuna.create_study``; a database storage answers False, and prints as its URL.
+    """
+
+    def endswith(self, suffix: str) -> bool:
+        return self.url.endswith(suffix)
+
+    def __str__(self) -> str:
+        return self.url
+
+
+def heartbeat_storage(url: str, options: TuningOptions) -> HeartbeatStorage:
+    """The RDBStorage of ``url`` with a heartbeat and the retry of stale trials."""
+    return HeartbeatStorage(
+        url,
+        heartbeat_interval=options.heartbeat_interval,
+        grace_period=options.grace_period,
+        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=options.max_retry),
+    )
+
+
+def merge_draw(config: dict[str, Any], draw: dict[str, Any]) -> dict[str, Any]:
+    """A sampler's draw, with its nested dicts laid over the config's dicts of the same name.
+
+    The zoo merges a draw with ``dict.update``, so a drawn ``prior: {scale: 3}`` would drop the config's
+    ``prior: {features: [4]}``. Here each nested draw keeps the config's other keys. A nested draw for a
+    dict the config does not have is dropped, except ``prior`` (valid on its own): an ``episode_control``
+    needs the config's threshold, which a search over several envs cannot draw.
+    """
+    merged: dict[str, Any] = {}
+    for key, value in draw.items():
+        if not isinstance(value, dict):
+            merged[key] = value
+        elif isinstance(config.get(key), dict):
+            merged[key] = {**config[key], **value}
+        elif key == "prior":
+            merged[key] = value
+    return merged
+
+
+def _merging_sampler(sampler: Callable[..., dict[str, Any]], config: dict[str, Any]) -> Callable[..., dict[str, Any]]:
+    def sample(*args: Any) -> dict[str, Any]:
+        return merge_draw(config, sampler(*args))
+
+    return sample
+
+
+class TuningExperimentManager(ExperimentManager):
+    """rl_zoo3's ExperimentManager with a database storage that survives a dead worker, nested draws
+    merged into the config, and the episodes-before-solve objective (:class:`TuningOptions`)."""
+
+    options = TuningOptions()  # set by the launcher before rl_zoo3.train builds the manager
+
+    def hyperparameters_optimization(self) -> None:
+        if is_database_url(self.storage):
+            self.storage = heartbeat_storage(self.storage, self.options)  # type: ignore[assignment]
+        super().hyperparameters_optimization()
+
+    def objective(self, trial: optuna.Trial) -> float:
+        # Which worker ran a trial (for a study shared by several processes or machines).
+        trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
+        sampler = hyperparams_opt.HYPERPARAMS_SAMPLER[self.algo]
+        hyperparams_opt.HYPERPARAMS_SAMPLER[self.algo] = _merging_sampler(sampler, self._hyperparams)
+        try:
+            if self.options.objective == "episodes":
+                return self._episodes_objective(trial)
+            return super().objective(trial)
+        finally:
+            hyperparams_opt.HYPERPARAMS_SAMPLER[self.algo] = sampler
+
+    def _threshold(self) -> float:
+        """The solve threshold: the env's published ``reward_threshold``, else Gym's table."""
+        import gymnasium as gym
+
+        spec = gym.spec(self.env_name.gym_id)
+        threshold = spec.reward_threshold if spec.reward_threshold is not None else SOLVE_THRESHOLDS.get(spec.id)
+        if threshold is None:
+            raise ValueError(
+                f"{spec.id} publishes no reward_threshold: the episodes objective needs one "
+                "(use the zoo's objective, --tuning-objective eval)"
+            )
+        return float(threshold)
+
+    def _episodes_objective(self, trial: optuna.Trial) -> float:
+        """Minus the mean episodes-before-solve (censored at ``max_episodes``) over ``seeds`` runs."""
+        threshold = self._threshold()
+        kwargs = self._hyperparams.copy()
+        kwargs.update(hyperparams_opt.HYPERPARAMS_SAMPLER[self.algo](trial, self.n_actions, self.n_envs, {}))
+        scores = []
+        for i in range(self.options.seeds):
+            env = self.create_envs(self.n_envs, no_log=True)
+            model = ALGOS[self.algo](
+                env=env, tensorboard_log=None, seed=self.seed + i, verbose=0, device=self.device, **kwargs
+            )
+            recorder = EpisodeRecorder(self.options.max_episodes, threshold, stop_when_solved=True)
+            try:
+                model.learn(self.n_timesteps, callback=recorder)
+            finally:
+                env.close()
+            scores.append(
+                censored_episodes_before_solve(
+                    recorder.log.returns, threshold, budget_episodes=self.options.max_episodes
+                )
+            )
+            trial.report(-float(np.mean(scores)), step=i)
+            if trial.should_prune():
+                raise optuna.TrialPruned()
+        trial.set_user_attr("episodes_before_solve", scores)
+        return -float(np.mean(scores))

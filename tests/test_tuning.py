@@ -1,0 +1,169 @@
+"""Tuning through the launcher: a PostgreSQL study that loses no trial to a killed worker, the merge of
+nested draws, and the episodes-before-solve objective.
+
+The PostgreSQL test needs a server: ``SB3_QIGMN_TEST_POSTGRES`` (a SQLAlchemy URL), else
+``scripts/postgres.sh start`` (which installs and starts one as root). CI runs it (``.ci/run`` starts
+the server); elsewhere it is skipped when no server can be had.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import optuna
+import pytest
+from optuna.storages import RetryHeartbeatStaleTrialCallback
+from optuna.trial import TrialState
+
+from sb3_qigmn.evaluation import censored_episodes_before_solve
+from sb3_qigmn.tuning import TuningOptions, is_database_url, merge_draw
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _postgres_url() -> str:
+    url = os.environ.get("SB3_QIGMN_TEST_POSTGRES")
+    if url:
+        return url
+    try:
+        done = subprocess.run(
+            ["bash", str(ROOT / "scripts" / "postgres.sh"), "start"], capture_output=True, text=True, timeout=600
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        done = None
+        reason = repr(exc)
+    if done is not None and done.returncode == 0 and done.stdout.strip():
+        return done.stdout.strip().splitlines()[-1]
+    reason = done.stderr.strip() if done is not None else reason
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"no PostgreSQL server for the tuning test in CI: {reason}")
+    pytest.skip(f"no PostgreSQL server: {reason}")
+
+
+def _worker(url: str, study: str, n_trials: int, log_dir: Path, index: int) -> subprocess.Popen:
+    """One launcher worker of the shared study (its own process, like a worker on another machine)."""
+    cmd = [
+        sys.executable, "-m", "sb3_qigmn.zoo", "train", "--algo", "qigmn", "--env", "CartPole-v1",
+        "-optimize", "--max-total-trials", str(n_trials), "--storage", url, "--study-name", study,
+        "--sampler", "random", "--pruner", "none", "-n", "3000", "--n-evaluations", "1", "--eval-episodes", "2",
+        "-f", str(log_dir / f"w{index}"), "--seed", str(index),
+        "--storage-heartbeat", "1", "--storage-grace-period", "3", "--storage-retries", "3",
+    ]  # fmt: skip
+    log = open(log_dir / f"w{index}.txt", "w")  # noqa: SIM115 (closed with the process)
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=log_dir)
+
+
+def _running_trial_of(study: optuna.Study, pid: int) -> optuna.trial.FrozenTrial | None:
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        if str(trial.user_attrs.get("worker", "")).endswith(f":{pid}"):
+            return trial
+    return None
+
+
+def test_a_postgres_study_loses_no_trial_to_a_killed_worker(tmp_path: Path) -> None:
+    url = _postgres_url()
+    name, n_trials = f"kill-{uuid.uuid4().hex[:8]}", 8
+    workers = [_worker(url, name, n_trials, tmp_path, i) for i in range(3)]
+    try:
+        victim = workers[0]
+        storage = optuna.storages.RDBStorage(url)
+        deadline, killed = time.monotonic() + 240, None
+        while killed is None and time.monotonic() < deadline and victim.poll() is None:
+            try:
+                study = optuna.load_study(study_name=name, storage=storage)
+            except KeyError:  # not created yet
+                time.sleep(0.2)
+                continue
+            killed = _running_trial_of(study, victim.pid)
+            if killed is None:
+                time.sleep(0.1)
+        assert killed is not None, "the victim never ran a trial"
+        os.kill(victim.pid, signal.SIGKILL)  # mid-trial: no chance to mark the trial failed
+        victim.wait(timeout=30)
+        for w in workers[1:]:
+            assert w.wait(timeout=300) == 0, (tmp_path / f"w{workers.index(w)}.txt").read_text()[-3000:]
+    finally:
+        for w in workers:
+            if w.poll() is None:
+                w.kill()
+    trials = optuna.load_study(study_name=name, storage=storage).get_trials(deepcopy=False)
+    states = [t.state for t in trials]
+    assert TrialState.RUNNING not in states, (
+        f"trials left RUNNING: {[t.number for t in trials if t.state == TrialState.RUNNING]}"
+    )
+    assert states.count(TrialState.COMPLETE) == n_trials
+    assert next(t for t in trials if t.number == killed.number).state == TrialState.FAIL
+    retries = [t for t in trials if RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == killed.number]
+    assert retries and retries[-1].state == TrialState.COMPLETE
+    assert retries[-1].params == killed.params  # the retry ran the killed trial's parameters
+
+
+def test_merge_draw_keeps_the_config_keys_of_nested_dicts() -> None:
+    config = {"prior": {"scale": 30.0, "features": [4]}, "episode_control": {"freeze_threshold": -100.0}}
+    draw = {"beta": 0.2, "prior": {"scale": 3.0}, "episode_control": {"freeze_window": 2}}
+    assert merge_draw(config, draw) == {
+        "beta": 0.2,
+        "prior": {"scale": 3.0, "features": [4]},
+        "episode_control": {"freeze_threshold": -100.0, "freeze_window": 2},
+    }
+    # A config without an episode control cannot take a freeze window; a prior stands on its own.
+    assert merge_draw({}, draw) == {"beta": 0.2, "prior": {"scale": 3.0}}
+
+
+def test_is_database_url() -> None:
+    assert is_database_url("postgresql+psycopg://u@127.0.0.1:5432/db")
+    assert is_database_url("sqlite:///study.db")
+    assert not is_database_url("logs/study.log")
+    assert not is_database_url(None)
+
+
+def test_censored_episodes_before_solve() -> None:
+    solved = [0.0] * 10 + [200.0] * 100
+    assert censored_episodes_before_solve(solved, 195.0) == 10.0
+    unsolved = [0.0] * 150
+    assert censored_episodes_before_solve(unsolved, 195.0) == 51.0
+    # Stopped early by a step budget: censored at the episode budget, never better than a full run.
+    assert censored_episodes_before_solve(unsolved[:40], 195.0, budget_episodes=300) == 201.0
+
+
+def test_episodes_objective_through_the_launcher(tmp_path: Path) -> None:
+    """Two trials on a journal file, scored by minus the mean episodes-before-solve of two seeds each."""
+    storage = tmp_path / "study.log"
+    cmd = [
+        sys.executable, "-m", "sb3_qigmn.zoo", "train", "--algo", "qigmn", "--env", "CartPole-v1", "-optimize",
+        "--n-trials", "2", "--storage", str(storage), "--study-name", "eps", "--sampler", "random",
+        "--pruner", "none", "-n", "4000", "-f", str(tmp_path / "logs"),
+        "--tuning-objective", "episodes", "--tuning-seeds", "2", "--tuning-max-episodes", "150",
+    ]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    journal = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(storage)))
+    trials = optuna.load_study(study_name="eps", storage=journal).get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
+    for t in trials:
+        scores = t.user_attrs["episodes_before_solve"]
+        assert len(scores) == 2 and all(0.0 <= s <= 51.0 for s in scores)
+        assert t.value == pytest.approx(-sum(scores) / 2)
+
+
+def test_launcher_refuses_bad_tuning_flags() -> None:
+    for flags, match in (
+        (["--tuning-objective", "greedy"], "invalid choice: 'greedy'"),
+        (["--tuning-max-episodes", "50"], "must be above 100"),
+        (["--storage-heartbeat", "x"], "invalid int value"),
+    ):
+        cmd = [sys.executable, "-m", "sb3_qigmn.zoo", "train", "--algo", "qigmn", "--env", "CartPole-v1", *flags]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+        assert done.returncode == 2 and match in done.stderr, done.stderr
+
+
+def test_tuning_options_defaults() -> None:
+    options = TuningOptions()
+    assert (options.heartbeat_interval, options.grace_period, options.max_retry) == (60, 120, 3)
+    assert options.objective == "eval"
