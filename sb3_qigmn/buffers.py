@@ -106,7 +106,8 @@ class LIFOReplayBuffer(ReplayBuffer):
         self.actions[rows, cols] = np.asarray(action).reshape((self.n_envs, self.action_dim))
         self.rewards[rows, cols] = reward
         self.dones[rows, cols] = done
-        self.timeouts[rows, cols] = [info.get("TimeLimit.truncated", False) for info in infos]
+        # As SB3's ReplayBuffer: a flag per env, given as a bool or as a one-element array.
+        self.timeouts[rows, cols] = np.array([info.get("TimeLimit.truncated", False) for info in infos]).reshape(-1)
         self.env_pos += 1
         self.pos = max(positions) + 1
         self.full = min(positions) + 1 == self.buffer_size

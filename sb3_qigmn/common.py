@@ -3,6 +3,7 @@ and the checks that keep non-finite data out of the model."""
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -55,6 +56,7 @@ class StackAlgorithm(OffPolicyAlgorithm):
         device: th.device | str,
     ) -> None:
         policy, env = self._resolve_policy_and_env(policy, env)
+        device = self._cpu_device(device)
         super().__init__(
             policy,
             env,
@@ -111,6 +113,15 @@ class StackAlgorithm(OffPolicyAlgorithm):
                 raise ValueError(f"Policy {policy!r} unknown: {cls.__name__}'s policy is {default!r}")
             return default, policy
         return policy, env
+
+    @classmethod
+    def _cpu_device(cls, device: th.device | str) -> th.device:
+        """The CPU: the model runs in numpy and the policy holds no torch parameters, so SB3's
+        ``policy.device`` (inferred from parameters) is always the CPU; ``model.device`` must agree."""
+        requested = th.device(device) if not isinstance(device, str) or device != "auto" else th.device("cpu")
+        if requested.type != "cpu":
+            warnings.warn(f"{cls.__name__} runs in numpy on the CPU: device={str(device)!r} is ignored", stacklevel=3)
+        return th.device("cpu")
 
     @staticmethod
     def _check_common_hyperparameters(params: dict[str, Any], name: str) -> None:
@@ -235,6 +246,6 @@ class StackAlgorithm(OffPolicyAlgorithm):
 
     # ----------------------------------------------------------- persistence
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        # The policy has no parameters and no optimizer; the model is pickled with the other
-        # attributes (numpy arrays must stay out of the weights_only state_dict).
+        # The model lives in the policy's state_dict (tensors and Python values), so SB3's save/load and
+        # get_parameters/set_parameters carry it; there is no optimizer.
         return ["policy"], []

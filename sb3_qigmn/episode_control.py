@@ -71,7 +71,8 @@ class EpisodeControl:
         self._check_parameters()
         self.frozen = False
         self.n_restarts = 0
-        self._returns: deque[float] = deque(maxlen=freeze_window)  # the last freeze_window training returns
+        self.freeze_window = int(freeze_window)  # a numpy integer from a YAML or a sampler: deque needs an int
+        self._returns: deque[float] = deque(maxlen=self.freeze_window)  # the last freeze_window training returns
         self._spell: list[float] = []  # returns played frozen since the last freeze (unfreeze_margin)
         self._unfrozen_in_a_row = 0
 

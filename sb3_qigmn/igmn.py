@@ -116,7 +116,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from functools import lru_cache
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from scipy.stats import chi2
@@ -717,6 +717,15 @@ def _as_index_mask(dims: Sequence[int] | np.ndarray | None, dim: int, name: str)
 # --------------------------------------------------------------------------
 # The estimator
 # --------------------------------------------------------------------------
+# What get_state / from_state carry: the constructor's arguments, the fitted arrays, the counters.
+_CONSTRUCTOR_ARGS = (
+    "dim", "sigma_ini", "beta", "novelty_dims", "posterior_dims", "alpha_dims", "alpha", "min_shrink",
+    "variance_floor", "missing_covariance", "mean_ini", "max_components", "v_min", "sp_min",
+)  # fmt: skip
+_FITTED = ("means_", "precisions_", "log_det_covariances_", "sp_", "v_")
+_COUNTERS = ("n_created_", "n_pruned_", "n_updates_", "n_pd_clipped_", "n_rejected_", "n_repaired_")
+
+
 class IGMN:
     """Incremental Gaussian Mixture Network (fast precision-matrix variant).
 
@@ -1477,6 +1486,48 @@ class IGMN:
             and cache[2] is self.precisions_
             and cache[3] is self.log_det_covariances_
         )
+
+    # ------------------------------------------------------------ state
+    def get_state(self) -> dict[str, Any]:
+        """Everything that defines the model, as numpy arrays and Python scalars: the constructor's
+        arguments (``alpha`` as it is now), the fitted attributes and the counters.
+
+        :meth:`from_state` rebuilds the same model; the derived caches are rebuilt on use.
+        """
+        state: dict[str, Any] = {}
+        for name in _CONSTRUCTOR_ARGS:
+            value = getattr(self, name)
+            state[name] = np.array(value) if isinstance(value, (np.ndarray, list, tuple)) else value
+        state.update({name: getattr(self, name).copy() for name in _FITTED})
+        state.update({name: int(getattr(self, name)) for name in _COUNTERS})
+        return state
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> IGMN:
+        """The model :meth:`get_state` described, validated: a KeyError names a missing entry, a
+        ValueError a bad one (its constructor arguments are checked as the constructor checks them)."""
+        missing = [k for k in (*_CONSTRUCTOR_ARGS, *_FITTED, *_COUNTERS) if k not in state]
+        if missing:
+            raise KeyError(f"IGMN state is missing {missing}")
+        model = cls(**{name: state[name] for name in _CONSTRUCTOR_ARGS})
+        arrays = {name: np.array(state[name], dtype=np.float64) for name in _FITTED}
+        k, dim = len(arrays["sp_"]), model.dim
+        shapes = {"means_": (k, dim), "precisions_": (k, dim, dim), "log_det_covariances_": (k,), "v_": (k,)}
+        for name, shape in shapes.items():
+            if arrays[name].shape != shape:
+                raise ValueError(f"IGMN state {name} has shape {arrays[name].shape}, expected {shape}")
+        for name, value in arrays.items():
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"IGMN state {name} holds NaN or inf")
+        if arrays["sp_"].ndim != 1 or np.any(arrays["sp_"] <= 0.0):
+            raise ValueError("IGMN state sp_ must be positive posterior sums")
+        for name, value in arrays.items():
+            setattr(model, name, value)
+        for name in _COUNTERS:
+            if not (isinstance(state[name], (int, np.integer)) and state[name] >= 0):
+                raise ValueError(f"IGMN state {name} must be a count, got {state[name]!r}")
+            setattr(model, name, int(state[name]))
+        return model
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()

@@ -30,7 +30,8 @@ _UNBOUNDED = 1e30
 class PlannerPolicy(ArrayQPolicy):
     """Greedy policy over the Q-values a :class:`~sb3_qigmn.planning.GridPlanner` plans.
 
-    The planner is owned by :class:`IGMNPlanner` and attached with :meth:`set_planner`.
+    :class:`IGMNPlanner` builds the planner and attaches it with :meth:`set_planner`; it is then the
+    policy's state (``planner.*`` in its ``state_dict``), so the policy saves, loads and acts on its own.
     """
 
     def __init__(
@@ -51,6 +52,12 @@ class PlannerPolicy(ArrayQPolicy):
                 f"expected {self.state_dim} and {self.n_actions}"
             )
         self.planner = planner
+
+    def _model_state(self) -> dict[str, Any] | None:
+        return None if self.planner is None else {"planner": self.planner.get_state()}
+
+    def _set_model_state(self, state: dict[str, Any]) -> None:
+        self.set_planner(GridPlanner.from_state(state["planner"]))
 
     def _q_values(self, states: np.ndarray) -> np.ndarray:
         if self.planner is None:
@@ -159,15 +166,19 @@ class IGMNPlanner(StackAlgorithm):
             "lookahead": lookahead,
             "igmn_kwargs": igmn_kwargs,
         }
-        self.planner: GridPlanner | None = None
         if _init_setup_model:
             self._setup_model()
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        if self.planner is None:  # load() restores the planner: keep it
-            self.planner = self._build_planner()
-        self.policy.set_planner(self.planner)
+        # A new planner; load() then replaces it with the saved one (set_parameters: the policy's state).
+        self.policy.set_planner(self._build_planner())
+
+    @property
+    def planner(self) -> GridPlanner | None:
+        """The planner the policy acts with (the policy's state; None before the model is set up)."""
+        policy = getattr(self, "policy", None)
+        return None if policy is None else policy.planner
 
     def _build_planner(self) -> GridPlanner:
         """The GridPlanner over the observation box (ValueError, env closed, if the box is unbounded)."""
@@ -182,7 +193,12 @@ class IGMNPlanner(StackAlgorithm):
                 f"IGMNPlanner needs a bounded observation space: dims {np.flatnonzero(~bounded).tolist()} of "
                 f"{self.observation_space} are unbounded (wrap the env to clip them, or use QIGMN)"
             )
-        return GridPlanner(low, high, self.policy.n_actions, self.gamma, **self.planner_kwargs)
+        try:
+            return GridPlanner(low, high, self.policy.n_actions, self.gamma, **self.planner_kwargs)
+        except ValueError:
+            if self.env is not None:
+                self.env.close()
+            raise
 
     @property
     def n_components_(self) -> int:

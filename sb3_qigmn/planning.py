@@ -43,6 +43,13 @@ __all__ = ["GridPlanner", "MAX_GRID_NODES"]
 
 # Value iteration touches every node x action x 2^d corners per sweep; past this it is no longer interactive.
 MAX_GRID_NODES = 1_000_000
+# What get_state / from_state carry besides the models.
+_CONSTRUCTOR_ARGS = (
+    "low", "high", "n_actions", "gamma", "delta", "beta", "target_std", "grid_size", "cells", "min_visits",
+    "optimistic_value", "max_iterations", "tol", "replan_every", "lookahead", "igmn_kwargs",
+)  # fmt: skip
+_FITTED = ("visits_", "reward_sums_", "next_visits_", "next_ends_", "values_", "q_grid_")
+_COUNTERS = ("n_learned_", "n_plans_", "n_sweeps_", "_learned_at_plan")
 
 
 class GridPlanner:
@@ -117,6 +124,8 @@ class GridPlanner:
         self.tol = tol
         self.replan_every = replan_every
         self.lookahead = lookahead
+        self.delta, self.beta, self.target_std = delta, beta, target_std
+        self.igmn_kwargs = None if igmn_kwargs is None else dict(igmn_kwargs)
         self._check_parameters(delta, beta, target_std)
         d = self.dim
         self.models = [
@@ -181,6 +190,39 @@ class GridPlanner:
         if name == "low/high":
             return f"low={self.low.tolist()!r}, high={self.high.tolist()!r} (need finite bounds, high > low)"
         return repr(local.get(name, getattr(self, name, None)))
+
+    # ------------------------------------------------------------ state
+    def get_state(self) -> dict[str, Any]:
+        """Everything that defines the planner, as numpy arrays, Python values and its models' states."""
+        state: dict[str, Any] = {name: getattr(self, name) for name in _CONSTRUCTOR_ARGS}
+        state["low"], state["high"] = self.low.copy(), self.high.copy()
+        state.update({name: getattr(self, name).copy() for name in _FITTED})
+        state.update({name: int(getattr(self, name)) for name in _COUNTERS})
+        state["models"] = [m.get_state() for m in self.models]
+        return state
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> GridPlanner:
+        """The planner :meth:`get_state` described (KeyError for a missing entry, ValueError for a bad one)."""
+        missing = [k for k in (*_CONSTRUCTOR_ARGS, *_FITTED, *_COUNTERS, "models") if k not in state]
+        if missing:
+            raise KeyError(f"GridPlanner state is missing {missing}")
+        planner = cls(**{name: state[name] for name in _CONSTRUCTOR_ARGS})
+        for name in _FITTED:
+            value = np.array(state[name], dtype=np.float64)
+            expected = getattr(planner, name).shape
+            if value.shape != expected or not np.all(np.isfinite(value)):
+                raise ValueError(f"GridPlanner state {name} must be finite with shape {expected}, got {value.shape}")
+            setattr(planner, name, value)
+        for name in _COUNTERS:
+            setattr(planner, name, int(state[name]))
+        if len(state["models"]) != planner.n_actions:
+            raise ValueError(f"GridPlanner state has {len(state['models'])} models, expected {planner.n_actions}")
+        models = [IGMN.from_state(m) for m in state["models"]]
+        if any(m.dim != 2 * planner.dim for m in models):
+            raise ValueError(f"GridPlanner state models must have dim {2 * planner.dim}")
+        planner.models = models
+        return planner
 
     @property
     def dim(self) -> int:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -14,7 +16,57 @@ from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_qigmn.igmn import IGMN, all_finite
 
-__all__ = ["ArrayQPolicy", "IGMNPolicy", "check_spaces"]
+__all__ = ["ArrayQPolicy", "IGMNPolicy", "check_spaces", "flatten_state", "unflatten_state"]
+
+
+def _plain(value: Any) -> Any:
+    """A leaf of a model's state as ``torch.load(weights_only=True)`` takes it: arrays become tensors,
+    numpy scalars Python ones (str, None and Python scalars stay)."""
+    if isinstance(value, np.ndarray):
+        return th.from_numpy(np.array(value, copy=True))
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def flatten_state(state: Mapping[str, Any], prefix: str = "") -> OrderedDict[str, Any]:
+    """A nested model state (dicts, lists of dicts, numpy leaves) as a flat ``state_dict``.
+
+    Keys are dotted paths (``"igmn.means_"``, ``"planner.models.0.sp_"``), as torch names the
+    parameters of nested modules; an empty dict is kept as a leaf.
+    """
+    flat: OrderedDict[str, Any] = OrderedDict()
+    for key, value in state.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping) and value:
+            flat.update(flatten_state(value, name + "."))
+        elif isinstance(value, list) and value and all(isinstance(v, Mapping) for v in value):
+            flat.update(flatten_state({str(i): v for i, v in enumerate(value)}, name + "."))
+        else:
+            flat[name] = _plain(value)
+    return flat
+
+
+def _listify(node: Any) -> Any:
+    """Dicts whose keys are 0..n-1 (from :func:`flatten_state`'s lists) back to lists."""
+    if not isinstance(node, dict) or not node:
+        return node
+    node = {k: _listify(v) for k, v in node.items()}
+    if all(k.isdigit() for k in node) and sorted(map(int, node)) == list(range(len(node))):
+        return [node[str(i)] for i in range(len(node))]
+    return node
+
+
+def unflatten_state(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """The inverse of :func:`flatten_state`: nested dicts and lists, tensors back to numpy arrays."""
+    root: dict[str, Any] = {}
+    for name, value in flat.items():
+        *path, leaf = name.split(".")
+        node = root
+        for part in path:
+            node = node.setdefault(part, {})
+        node[leaf] = value.detach().cpu().numpy() if isinstance(value, th.Tensor) else value
+    return _listify(root)
 
 
 def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
@@ -51,7 +103,11 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) ->
 class ArrayQPolicy(BasePolicy):
     """Greedy policy over Q-values that a numpy model computes (no torch parameters).
 
-    Subclasses implement :meth:`_q_values` on validated states.
+    Subclasses implement :meth:`_q_values` on validated states, and :meth:`_model_state` /
+    :meth:`_set_model_state`: the model the policy acts with is its ``state_dict``, so the policy saves,
+    loads and predicts on its own (``policy.save``, ``IGMNPolicy.load``) and SB3's ``get_parameters`` /
+    ``set_parameters`` carry it. The entries are tensors (the arrays, exactly) and Python values, as
+    ``torch.load(weights_only=True)`` takes them.
 
     :param observation_space: a Box observation space (flattened to the state vector)
     :param action_space: a Discrete action space
@@ -87,6 +143,44 @@ class ArrayQPolicy(BasePolicy):
     def _q_values(self, states: np.ndarray) -> np.ndarray:
         """Q-values of checked, finite float64 states, (n, state_dim) -> (n, n_actions)."""
         raise NotImplementedError
+
+    # ------------------------------------------------------------ state
+    def _model_state(self) -> dict[str, Any] | None:
+        """The model's nested state (numpy leaves), or None when no model is attached."""
+        raise NotImplementedError
+
+    def _set_model_state(self, state: dict[str, Any]) -> None:
+        """Attach the model a nested state describes (KeyError / ValueError when it is not valid)."""
+        raise NotImplementedError
+
+    def state_dict(self, *args: Any, destination: Any = None, prefix: str = "", keep_vars: bool = False) -> Any:
+        """The attached model as a flat ``state_dict`` (empty without one)."""
+        state = self._model_state()
+        return OrderedDict() if state is None else flatten_state(state, prefix)
+
+    def load_state_dict(self, state_dict: Mapping[str, Any], strict: bool = True, assign: bool = False) -> Any:
+        """Attach the model ``state_dict`` describes, with torch's errors for mismatched keys.
+
+        ``strict``: the keys must be exactly this policy's (a policy with no model yet takes any
+        complete state). Otherwise the given entries replace the current ones and the rest stay. The
+        result is checked whole before it is attached: on any error the policy keeps its model.
+        """
+        current = self.state_dict()
+        missing = [k for k in current if k not in state_dict]
+        unexpected = [k for k in state_dict if current and k not in current]
+        name = type(self).__name__
+        if strict and (missing or unexpected):
+            raise RuntimeError(
+                f"Error(s) in loading state_dict for {name}:\n\t"
+                + (f"Missing key(s) in state_dict: {', '.join(map(repr, missing))}. " if missing else "")
+                + (f"Unexpected key(s) in state_dict: {', '.join(map(repr, unexpected))}." if unexpected else "")
+            )
+        merged = {**current, **{k: v for k, v in state_dict.items() if k not in unexpected}}
+        try:
+            self._set_model_state(unflatten_state(merged))
+        except (KeyError, ValueError, TypeError) as exc:
+            raise RuntimeError(f"Error(s) in loading state_dict for {name}:\n\t{exc}") from exc
+        return th.nn.modules.module._IncompatibleKeys(missing, unexpected)
 
     def predict(
         self,
@@ -124,8 +218,8 @@ class ArrayQPolicy(BasePolicy):
 class IGMNPolicy(ArrayQPolicy):
     """Greedy policy over the Q-values the IGMN recalls from the state (plus the prior, if any).
 
-    The estimator is owned by :class:`~sb3_qigmn.QIGMN` (pickled with the algorithm, not stored in a
-    torch ``state_dict``) and attached here with :meth:`set_estimator`.
+    :class:`~sb3_qigmn.QIGMN` builds the estimator and attaches it with :meth:`set_estimator`; it is
+    then the policy's state (``igmn.*`` and ``prior_weights`` in its ``state_dict``).
     """
 
     def __init__(
@@ -157,9 +251,21 @@ class IGMNPolicy(ArrayQPolicy):
         self.igmn = igmn
         self.prior_weights = prior_weights
 
+    def _model_state(self) -> dict[str, Any] | None:
+        if self.igmn is None:
+            return None
+        state: dict[str, Any] = {"igmn": self.igmn.get_state()}
+        if self.prior_weights is not None:
+            state["prior_weights"] = self.prior_weights
+        return state
+
+    def _set_model_state(self, state: dict[str, Any]) -> None:
+        prior = state.get("prior_weights")
+        self.set_estimator(IGMN.from_state(state["igmn"]), None if prior is None else np.asarray(prior, dtype=float))
+
     def _q_values(self, states: np.ndarray) -> np.ndarray:
         if self.igmn is None:
-            raise RuntimeError("IGMNPolicy has no estimator attached: use it through QIGMN")
+            raise RuntimeError("IGMNPolicy has no estimator attached: build it with QIGMN, or load a saved policy")
         q = self.igmn.recall(states, self.state_dim, check_input=False)
         if self.prior_weights is not None:
             q = q + self.prior_values(states)

@@ -186,8 +186,6 @@ class QIGMN(StackAlgorithm):
         self.max_components = max_components
         self.q_clip = q_clip  # made a float tuple in _setup_model, which load() runs too
         self.igmn_kwargs = dict(igmn_kwargs or {})
-        self.igmn: IGMN | None = None
-        self.prior_weights_: np.ndarray | None = None  # W of the prior, (n_actions, state_dim); None: off
         # Per env: the stack under way holds the old model's steps and is dropped (restart_learns_episode).
         self._stale_stacks = np.zeros(0, dtype=bool)
         self._last_td_error = float("nan")
@@ -223,15 +221,16 @@ class QIGMN(StackAlgorithm):
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
         super()._setup_model()
-        if self.igmn is None:  # load() restores the estimator: keep it
-            self.igmn = self._build_estimator()
+        # A new model; load() then replaces it with the saved one (set_parameters: the policy's state).
+        self.policy.set_estimator(self._build_estimator(), self._draw_prior())
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
         # A tuple here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
         if self.q_clip is not None:
             self.q_clip = (float(self.q_clip[0]), float(self.q_clip[1]))
-        if self.prior_weights_ is None and self.prior is not None:  # load() restores it too
-            self.prior_weights_ = self.prior.draw(self.policy.n_actions, self.policy.state_dim)
-        self.policy.set_estimator(self.igmn, self.prior_weights_)
+
+    def _draw_prior(self) -> np.ndarray | None:
+        """A new model's prior weights ``W`` (n_actions, state_dim), or None without a prior."""
+        return None if self.prior is None else self.prior.draw(self.policy.n_actions, self.policy.state_dim)
 
     def _observation_ranges(self) -> np.ndarray:
         """Per-dim range of the state: ``obs_range``, else ``high - low``, else ``unbounded_range``."""
@@ -267,6 +266,18 @@ class QIGMN(StackAlgorithm):
         )
 
     @property
+    def igmn(self) -> IGMN | None:
+        """The estimator the policy acts with (the policy's state; None before the model is set up)."""
+        policy = getattr(self, "policy", None)
+        return None if policy is None else policy.igmn
+
+    @property
+    def prior_weights_(self) -> np.ndarray | None:
+        """The prior's weights ``W``, (n_actions, state_dim), of the current model; None without a prior."""
+        policy = getattr(self, "policy", None)
+        return None if policy is None else policy.prior_weights
+
+    @property
     def n_components_(self) -> int:
         """Gaussian components of the estimator."""
         return 0 if self.igmn is None else self.igmn.n_components_
@@ -297,11 +308,7 @@ class QIGMN(StackAlgorithm):
     def _restart(self) -> None:
         """A new estimator, and a new draw of the prior (a new random linear policy)."""
         assert self.episode_control is not None
-        self.igmn = self._build_estimator()
-        self.prior_weights_ = (
-            None if self.prior is None else self.prior.draw(self.policy.n_actions, self.policy.state_dim)
-        )
-        self.policy.set_estimator(self.igmn, self.prior_weights_)
+        self.policy.set_estimator(self._build_estimator(), self._draw_prior())
         if not self.episode_control.restart_learns_episode:
             # Every env's stack: the ending env's last step is stored after this call, into it.
             self._stale_stacks[:] = True

@@ -81,7 +81,6 @@ def test_train_gets_the_default_config_of_its_project_algorithm(monkeypatch: pyt
     """``-conf`` defaults per project algorithm; an explicit one, and the zoo's own algorithms, are left alone."""
     seen: list[list[str]] = []
     monkeypatch.setattr(zoo, "register", lambda: None)
-    monkeypatch.setattr(zoo, "_planner_available", lambda: True)
     monkeypatch.setattr(zoo, "_script", lambda name: lambda: seen.append(list(sys.argv)))
     monkeypatch.setattr(sys, "argv", ["sb3-qigmn"])
     assert DEFAULT_CONFIG == DEFAULT_CONFIGS["qigmn"] and set(DEFAULT_CONFIGS) == {"qigmn", "igmn_planner"}
@@ -97,30 +96,25 @@ def test_train_gets_the_default_config_of_its_project_algorithm(monkeypatch: pyt
     assert seen[0][0] == "sb3-qigmn train" and seen[4][0] == "sb3-qigmn enjoy"
 
 
-def test_register_adds_both_project_algorithms(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With stand-ins for the algorithm classes (the real ones are the refactor's), register() puts both in the
-    zoo's tables; without the planner module only qigmn goes into ALGOS."""
-    import types
-
+def test_register_adds_both_project_algorithms_and_the_tuning_manager() -> None:
+    import rl_zoo3.train
     from rl_zoo3 import hyperparams_opt, utils
 
-    fakes = {"sb3_qigmn.qigmn": "QIGMN", "sb3_qigmn.planner": "IGMNPlanner"}
-    for module, cls in fakes.items():
-        monkeypatch.setitem(sys.modules, module, types.SimpleNamespace(**{cls: type(cls, (), {})}))
+    from sb3_qigmn import QIGMN, IGMNPlanner
+    from sb3_qigmn.tuning import TuningExperimentManager
+
     tables = (utils.ALGOS, hyperparams_opt.HYPERPARAMS_SAMPLER, hyperparams_opt.HYPERPARAMS_CONVERTER)
     saved = [dict(table) for table in tables]
+    manager = rl_zoo3.train.ExperimentManager
     try:
         zoo.register()
-        assert utils.ALGOS["qigmn"] is sys.modules["sb3_qigmn.qigmn"].QIGMN
-        assert utils.ALGOS["igmn_planner"] is sys.modules["sb3_qigmn.planner"].IGMNPlanner
+        assert utils.ALGOS["qigmn"] is QIGMN and utils.ALGOS["igmn_planner"] is IGMNPlanner
         assert hyperparams_opt.HYPERPARAMS_SAMPLER["igmn_planner"] is sample_igmn_planner_params
         assert hyperparams_opt.HYPERPARAMS_SAMPLER["qigmn"] is zoo.sample_qigmn_params
         assert hyperparams_opt.HYPERPARAMS_CONVERTER["igmn_planner"]({"one_minus_gamma": 0.01})["gamma"] == 0.99
-        del utils.ALGOS["igmn_planner"]
-        monkeypatch.setitem(sys.modules, "sb3_qigmn.planner", None)  # the module missing: import fails
-        zoo.register()
-        assert "igmn_planner" not in utils.ALGOS and "qigmn" in utils.ALGOS
+        assert rl_zoo3.train.ExperimentManager is TuningExperimentManager
     finally:
+        rl_zoo3.train.ExperimentManager = manager
         for table, before in zip(tables, saved):
             table.clear()
             table.update(before)

@@ -11,7 +11,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from episodes_to_solve import run_one  # noqa: E402
 
-from sb3_qigmn.zoo import DEFAULT_CONFIG  # noqa: E402
+from sb3_qigmn.zoo import DEFAULT_CONFIG, DEFAULT_CONFIGS  # noqa: E402
 
 
 def test_cartpole_config_learns_beyond_random() -> None:
@@ -32,7 +32,7 @@ def test_cartpole_config_learns_beyond_random() -> None:
 def test_cartpole_config_solves_within_the_target() -> None:
     """The target itself: Gym's episodes-before-solve <= 10 on one fixed seed (seed 0, fixed since the test
     was written as a strict xfail; the config met it there first with ``separate_q_rate: false``, at 9, and
-    solves at 0 since the one-episode tries of docs/tuning.md's thirteenth sweep).
+    solves at 0 since the one-episode tries of docs/research/tuning.md's thirteenth sweep).
 
     One seed is chaotic (see the smoke test above): docs/results.md has the median over ten seeds.
     """
@@ -44,7 +44,7 @@ def test_acrobot_config_solves_every_seed_within_the_target() -> None:
     """Acrobot-v1's targets on three fixed seeds (0-2, not among the tuning seeds of the config's sweep):
     each solves within 300 episodes, and the median seed within 10.
 
-    The config never learns (docs/tuning.md, sixteenth sweep): this checks its random search over the
+    The config never learns (docs/research/tuning.md, sixteenth sweep): this checks its random search over the
     prior's policies with the freeze and thaw rules, end to end through the zoo config.
     """
     solved = [run_one("qigmn", "Acrobot-v1", seed, 300, True, str(DEFAULT_CONFIG))["solved_at"] for seed in (0, 1, 2)]
@@ -57,11 +57,10 @@ def test_mountaincar_config_solves_every_seed_within_the_target() -> None:
     """MountainCar-v0's targets on three fixed seeds (0-2; the planner was tuned on seeds 2031-2044): each
     solves within 300 episodes, and the median seed within 10.
 
-    The config is model-based (``planner_kwargs``, docs/design.md): this checks the dynamics models, the
-    planner and R-max exploration end to end through the zoo config, about 30 s a seed.
+    The config is model-based (the ``igmn_planner`` algorithm, ``IGMNPlanner``, docs/design.md): this checks
+    the dynamics models, the planner and R-max exploration end to end through the zoo config, about 30 s a seed.
     """
-    solved = [
-        run_one("qigmn", "MountainCar-v0", seed, 300, True, str(DEFAULT_CONFIG))["solved_at"] for seed in (0, 1, 2)
-    ]
+    config = str(DEFAULT_CONFIGS["igmn_planner"])
+    solved = [run_one("igmn_planner", "MountainCar-v0", seed, 300, True, config)["solved_at"] for seed in (0, 1, 2)]
     assert None not in solved, solved
     assert sorted(solved)[1] <= 10, solved

@@ -1,4 +1,4 @@
-"""GridPlanner (model-based Q-values) against direct computation, and QIGMN(planner_kwargs=...)."""
+"""GridPlanner (model-based Q-values) against direct computation, and the IGMNPlanner algorithm."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from scipy.interpolate import RegularGridInterpolator
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from sb3_qigmn import QIGMN
+from sb3_qigmn.planner import IGMNPlanner, PlannerPolicy
 from sb3_qigmn.planning import GridPlanner
 
 
@@ -214,64 +214,142 @@ def test_unbounded_box_and_bad_gamma_are_refused() -> None:
         GridPlanner(np.zeros(2), np.ones(2), 2, 1.5)
 
 
-# ------------------------------------------------------------------ QIGMN(planner_kwargs=...)
+# ------------------------------------------------------------------ IGMNPlanner
 MC = "MountainCar-v0"
+
+
+def test_planner_options_reach_the_grid_planner() -> None:
+    model = IGMNPlanner(
+        MC,
+        gamma=0.95,
+        grid_size=11,
+        cells=4,
+        min_visits=2,
+        optimistic_value=-1.0,
+        max_iterations=7,
+        tol=1e-3,
+        replan_every=9,
+        lookahead=False,
+        igmn_kwargs={"min_shrink": 0.2},
+        seed=0,
+    )
+    planner = model.planner
+    assert isinstance(planner, GridPlanner) and isinstance(model.policy, PlannerPolicy)
+    assert model.policy.planner is planner and model.policy_class is PlannerPolicy
+    assert planner.gamma == 0.95 and planner.grid_size == 11 and planner.cells == 4 and planner.min_visits == 2
+    assert planner.optimistic_value == -1.0 and planner.max_iterations == 7 and planner.tol == 1e-3
+    assert planner.replan_every == 9 and planner.lookahead is False
+    np.testing.assert_array_equal(planner.low, model.observation_space.low)
+    np.testing.assert_array_equal(planner.high, model.observation_space.high)
+    assert planner.n_actions == 3 and len(planner.models) == 3
+    assert all(m.min_shrink == 0.2 for m in planner.models)  # the dynamics models' IGMN options
+    assert model.buffer_size == 1 and model.replay_buffer.buffer_size == 1  # every transition learned at once
 
 
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"prior_scale": 1.0}, "prior_scale"),
-        ({"exploration": "thompson"}, "exploration"),
-        ({"freeze_threshold": -110.0}, "freeze_threshold"),
-        ({"freeze_threshold": -110.0, "restart_episodes": 1}, "freeze_threshold"),
-        ({"exploration_hold_mu": 1.5}, "exploration_hold_mu"),
-        ({"igmn_kwargs": {"min_shrink": 0.2}}, "planner_kwargs\\['igmn_kwargs'\\]"),
+        ({"grid_size": 1}, "grid_size"),
+        ({"cells": 0}, "cells"),
+        ({"replan_every": 0}, "replan_every"),
+        ({"gamma": 1.5}, "invalid IGMNPlanner hyperparameter gamma=1.5"),
+        ({"exploration_initial_eps": -0.1}, "invalid IGMNPlanner hyperparameter exploration_initial_eps"),
     ],
 )
-def test_planner_mode_refuses_the_q_igmn_levers(kwargs: dict, match: str) -> None:
+def test_planner_bad_arguments_name_themselves(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        QIGMN(MC, planner_kwargs={}, **kwargs)
+        IGMNPlanner(MC, **kwargs)
 
 
-@pytest.mark.parametrize(
-    ("key", "match"), [("gamma", "set by QIGMN"), ("low", "set by QIGMN"), ("cell", "not a GridPlanner")]
-)
-def test_planner_mode_refuses_bad_planner_keys(key: str, match: str) -> None:
-    with pytest.raises(ValueError, match=match):
-        QIGMN(MC, planner_kwargs={key: 1})
+def test_a_bad_planner_argument_closes_the_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = DummyVecEnv([lambda: gym.make(MC)])
+    closed: list[bool] = []
+    monkeypatch.setattr(env, "close", lambda: closed.append(True))
+    with pytest.raises(ValueError, match="grid_size"):
+        IGMNPlanner(env, grid_size=1)
+    assert closed == [True]
 
 
-def test_planner_mode_needs_a_bounded_observation_space() -> None:
-    with pytest.raises(ValueError, match=r"dims \[1, 3\]"):  # CartPole's velocities are unbounded
-        QIGMN("CartPole-v1", planner_kwargs={})
+def test_planner_takes_no_q_learning_arguments() -> None:
+    for name, value in [("learning_rate", 0.1), ("buffer_size", 10), ("planner_kwargs", {})]:
+        with pytest.raises(TypeError, match=name):
+            IGMNPlanner(MC, **{name: value})
 
 
-def test_planner_mode_refuses_normalized_observations() -> None:
+def test_planner_needs_a_bounded_observation_space(monkeypatch: pytest.MonkeyPatch) -> None:
+    env = DummyVecEnv([lambda: gym.make("CartPole-v1")])  # CartPole's velocities are unbounded
+    closed: list[bool] = []
+    monkeypatch.setattr(env, "close", lambda: closed.append(True))
+    with pytest.raises(ValueError, match=r"IGMNPlanner needs a bounded observation space: dims \[1, 3\] of "):
+        IGMNPlanner(env)
+    assert closed == [True]  # the env is not leaked
+    with pytest.raises(ValueError, match=r"dims \[1, 3\]"):
+        IGMNPlanner("CartPole-v1")
+
+
+def test_planner_refuses_normalized_observations() -> None:
     env = VecNormalize(DummyVecEnv([lambda: gym.make(MC)]))
-    model = QIGMN(env, planner_kwargs={})
-    with pytest.raises(ValueError, match="raw observations"):
+    model = IGMNPlanner(env)
+    with pytest.raises(ValueError, match="IGMNPlanner needs raw observations: "):
         model.learn(10)
+    raw = IGMNPlanner(VecNormalize(DummyVecEnv([lambda: gym.make(MC)]), norm_obs=False), grid_size=11)
+    raw.learn(10)  # normalized rewards only: accepted
+    assert raw.planner.n_learned_ == 10
 
 
-def test_planner_mode_builds_no_q_igmn_and_survives_save_and_load(tmp_path) -> None:
-    model = QIGMN(MC, buffer_size=1, planner_kwargs={"grid_size": 21, "replan_every": 20}, seed=0)
-    assert model.igmn is None and model.planner is not None
+def test_planner_predict_of_one_observation_is_a_0d_array() -> None:
+    model = IGMNPlanner(MC, grid_size=11, seed=0).learn(50)
+    obs = np.array([-0.5, 0.0], dtype=np.float32)
+    greedy = model.predict(obs, deterministic=True)[0]
+    assert isinstance(greedy, np.ndarray) and greedy.shape == ()
+    assert int(greedy) == int(np.argmax(model.policy.q_values(obs[None])[0]))
+    model.exploration_rate = 1.0
+    np.random.seed(0)
+    explored = [model.predict(obs)[0] for _ in range(60)]
+    assert all(isinstance(a, np.ndarray) and a.shape == () for a in explored)
+    assert {int(a) for a in explored} == {0, 1, 2}
+
+
+def test_planner_policy_without_a_planner_refuses_to_act() -> None:
+    env = gym.make(MC)
+    policy = PlannerPolicy(env.observation_space, env.action_space)
+    with pytest.raises(RuntimeError, match="no planner attached"):
+        policy.q_values(np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="planner has state dim 2 and 2 actions, expected 2 and 3"):
+        policy.set_planner(GridPlanner(np.array([-1.2, -0.07]), np.array([0.6, 0.07]), 2, 0.99))
+
+
+def test_planner_learns_every_transition_and_survives_save_and_load(tmp_path) -> None:
+    model = IGMNPlanner(MC, grid_size=21, replan_every=20, seed=0)
     model.learn(300)
     assert model.planner.n_learned_ == 300 and model.planner.n_plans_ >= 300 // 20
+    assert model._n_updates == 300 and model.replay_buffer.size() == 0
     states = np.array([[-0.5, 0.0], [-1.0, 0.05], [0.3, -0.03]])
     before = model.policy.q_values(states)
     model.save(tmp_path / "m.zip")
-    loaded = QIGMN.load(tmp_path / "m.zip", env=gym.make(MC))
-    assert loaded.igmn is None
+    loaded = IGMNPlanner.load(tmp_path / "m.zip", env=gym.make(MC))
+    assert isinstance(loaded.planner, GridPlanner) and loaded.policy.planner is loaded.planner
     np.testing.assert_array_equal(loaded.policy.q_values(states), before)
+    np.testing.assert_array_equal(loaded.planner.visits_, model.planner.visits_)
     loaded.learn(50, reset_num_timesteps=False)  # and it goes on learning
     assert loaded.planner.n_learned_ == 350
+    assert IGMNPlanner.load(tmp_path / "m.zip").planner.n_learned_ == 300  # loads without an env too
+
+
+def test_planner_seeded_runs_are_identical() -> None:
+    runs = []
+    for _ in range(2):
+        model = IGMNPlanner(MC, grid_size=11, replan_every=20, exploration_initial_eps=0.5, seed=3).learn(300)
+        runs.append((model.planner.visits_.copy(), model.planner.values_.copy()))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    other = IGMNPlanner(MC, grid_size=11, replan_every=20, exploration_initial_eps=0.5, seed=4).learn(300)
+    assert not np.array_equal(other.planner.visits_, runs[0][0])
 
 
 def test_planner_transitions_reach_the_planner_with_terminal_states() -> None:
     """Each transition is learned once, with the terminal observation (not the reset one) when it ended."""
-    model = QIGMN(MC, buffer_size=1, planner_kwargs={"grid_size": 11}, seed=0)
+    model = IGMNPlanner(MC, grid_size=11, seed=0)
     seen: list[tuple] = []
     original = model.planner.learn
 
@@ -288,3 +366,50 @@ def test_planner_transitions_reach_the_planner_with_terminal_states() -> None:
     assert np.all(np.abs(s200 - s199) < 0.1)
     for (_, _, _, nxt, _), (cur, *_) in itertools.pairwise(seen[:199]):
         np.testing.assert_array_equal(nxt, cur)
+    assert all(r == -1.0 for _, _, r, _, _ in seen)  # MountainCar's reward reaches the planner as is
+
+
+class _GoalEnv(gym.Env):
+    """A walk on the positions 0, 0.1, .., 1 from 0.5: action 1 steps up, action 0 down (not below 0); reaching 1
+    terminates with reward 0, every other step pays -1."""
+
+    def __init__(self) -> None:
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+        self.action_space = gym.spaces.Discrete(2)
+        self.position = 5
+
+    def reset(self, *, seed=None, options=None):  # type: ignore[no-untyped-def]
+        super().reset(seed=seed)
+        self.position = 5
+        return np.array([self.position / 10], dtype=np.float32), {}
+
+    def step(self, action):  # type: ignore[no-untyped-def]
+        self.position = max(self.position + (1 if action == 1 else -1), 0)
+        done = self.position == 10
+        return np.array([self.position / 10], dtype=np.float32), 0.0 if done else -1.0, done, False, {}
+
+
+def test_planner_terminal_transitions_reach_the_planner_as_terminations() -> None:
+    """A terminated step is learned with terminated=True and its terminal observation, not the reset one."""
+    # Random actions (a walk reaches the goal in ~75 steps on average), so that several episodes end.
+    env = DummyVecEnv([_GoalEnv])
+    model = IGMNPlanner(env, grid_size=11, exploration_initial_eps=1.0, exploration_final_eps=1.0, seed=0)
+    seen: list[tuple] = []
+    original = model.planner.learn
+
+    def spy(state, action, reward, next_state, terminated):  # type: ignore[no-untyped-def]
+        seen.append((np.array(state), action, reward, np.array(next_state), terminated))
+        original(state, action, reward, next_state, terminated)
+
+    model.planner.learn = spy  # type: ignore[method-assign]
+    model.learn(400)
+    assert len(seen) == 400
+    ends = [i for i, (*_, t) in enumerate(seen) if t]
+    assert len(ends) >= 2, "fewer than two episodes reached the goal"
+    for i in ends:
+        state, action, reward, next_state, _ = seen[i]
+        assert action == 1 and reward == 0.0 and next_state[0] == pytest.approx(1.0)  # not the reset 0.5
+        assert state[0] == pytest.approx(0.9)
+        if i + 1 < len(seen):
+            assert seen[i + 1][0][0] == pytest.approx(0.5)  # the next episode starts from the reset state
+    assert all(r == -1.0 for i, (_, _, r, _, _) in enumerate(seen) if i not in ends)

@@ -19,6 +19,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
+from sb3_qigmn.episode_control import EpisodeControl, RandomPrior
 
 
 class ChainEnv(gym.Env):
@@ -173,6 +174,26 @@ def test_evaluate_policy_and_greedy_predict() -> None:
     assert single.shape == () and single == actions[0]
 
 
+def test_predict_of_one_observation_is_a_0d_array() -> None:
+    """SB3's contract: one observation gives a 0-d ``np.ndarray`` action, greedy or epsilon-greedy."""
+    model = QIGMN("CartPole-v1", seed=0).learn(300)
+    obs = np.zeros(4, dtype=np.float32)
+    greedy = model.predict(obs, deterministic=True)[0]
+    assert isinstance(greedy, np.ndarray) and greedy.shape == ()
+    model.exploration_rate = 1.0  # every call explores
+    np.random.seed(0)
+    explored = [model.predict(obs)[0] for _ in range(50)]
+    for action in explored:
+        assert isinstance(action, np.ndarray) and action.shape == ()
+    assert {int(a) for a in explored} == {0, 1}  # really random actions, not the greedy one only
+    model.exploration_rate = 0.3  # some calls explore, some act greedily
+    for _ in range(20):
+        action = model.predict(obs)[0]
+        assert isinstance(action, np.ndarray) and action.shape == ()
+    batch = model.predict(np.zeros((3, 4), dtype=np.float32))[0]
+    assert isinstance(batch, np.ndarray) and batch.shape == (3,)
+
+
 def test_exploration_is_epsilon_greedy() -> None:
     model = QIGMN("CartPole-v1", seed=0).learn(200)
     obs = np.zeros((4000, 4), dtype=np.float32)
@@ -182,52 +203,6 @@ def test_exploration_is_epsilon_greedy() -> None:
     acted = model.predict(obs, deterministic=False)[0]
     # a random action equals the greedy one half the time: expected mismatch rate 0.25
     assert 0.2 < np.mean(acted != greedy) < 0.3
-
-
-@pytest.mark.parametrize("mu", [3.5, 4.0])  # finite mean and variance of the hold (mu > 3)
-def test_ez_greedy_holds_zeta_distributed_random_actions(mu: float) -> None:
-    from scipy.special import zeta
-
-    model = QIGMN("CartPole-v1", seed=0, exploration_hold_mu=mu).learn(200)
-    obs = np.zeros((1, 4), dtype=np.float32)
-    greedy = model.predict(obs, deterministic=True)[0]
-    model.exploration_rate = 1.0
-    np.random.seed(0)
-    acted = np.array([model.predict(obs)[0][0] for _ in range(20_000)])
-    # Back-to-back holds of n ~ Zeta(mu) steps with uniform actions of 2: a step starts a new hold with
-    # probability 1 / E[n] (renewal theory), E[n] = zeta(mu - 1) / zeta(mu), and a new hold repeats the
-    # previous action half the time.
-    mean_hold = zeta(mu - 1) / zeta(mu)
-    expected_same = 1.0 - 0.5 / mean_hold
-    assert abs(np.mean(acted[1:] == acted[:-1]) - expected_same) < 0.015  # plain epsilon: 0.5
-    assert model.predict(obs, deterministic=True)[0] == greedy  # a held action never leaks into greedy
-
-
-def test_ez_greedy_hold_survives_a_greedy_call() -> None:
-    model = QIGMN("CartPole-v1", seed=0, exploration_hold_mu=1.01).learn(200)
-    obs = np.zeros((1, 4), dtype=np.float32)
-    greedy = int(model.predict(obs, deterministic=True)[0][0])
-    model.exploration_rate = 1.0
-    np.random.seed(0)
-    # Zeta(1.01) holds last far beyond 40 steps (P(n <= 40) < 5%): find one that holds the non-greedy action.
-    for _ in range(100):
-        first = int(model.predict(obs)[0][0])
-        if first != greedy and int(model.predict(obs)[0][0]) == first:
-            break
-    assert first != greedy
-    for _ in range(20):  # e.g. an evaluation callback acting greedily between training steps
-        assert int(model.predict(obs, deterministic=True)[0][0]) == greedy
-    assert [int(model.predict(obs)[0][0]) for _ in range(20)] == [first] * 20
-
-
-def test_ez_greedy_hold_ends_with_the_episode() -> None:
-    env = DummyVecEnv([lambda: ChainEnv(length=5)])
-    # Zeta(1.01) holds outlast a 5-step episode almost always (P(n <= 5) < 3%).
-    QIGMN(env=env, seed=0, exploration_hold_mu=1.01, exploration_initial_eps=1.0, exploration_final_eps=1.0).learn(1000)
-    actions = np.array(env.envs[0].unwrapped.actions).reshape(-1, 5)
-    assert np.mean(actions[:, 1:] == actions[:, :-1]) > 0.95
-    # A new episode draws a new action: the same as the last episode's half the time, not always.
-    assert 0.35 < np.mean(actions[1:, 0] == actions[:-1, -1]) < 0.65
 
 
 # ---------------------------------------------------------------------------
@@ -299,6 +274,82 @@ def test_target_rule_terminal_and_truncated() -> None:
         assert np.nansum(x[1:]) == pytest.approx(t + 1 + gamma * q.max())
 
 
+def test_default_q_target_is_r_plus_gamma_max_q_next() -> None:
+    """``_q_target`` computed directly: ``r + discount * max Q(s')``, clipped to q_clip, non-finite refused."""
+    model = QIGMN("CartPole-v1", seed=0)
+    q_next = np.array([1.5, -2.0, 4.25])
+    assert model._q_target(3.0, 0.9, q_next) == 3.0 + 0.9 * 4.25
+    assert model._q_target(3.0, 0.0, q_next) == 3.0  # terminated: no bootstrap
+    assert model._q_target(-1.0, 0.5, np.array([-8.0, -6.0])) == -1.0 + 0.5 * -6.0
+    assert isinstance(model._q_target(np.float32(1.0), np.float64(0.5), q_next), float)
+    clipped = QIGMN("CartPole-v1", seed=0, q_clip=(0.0, 5.0))
+    assert clipped._q_target(3.0, 0.9, q_next) == 5.0  # 6.825 clipped to the high bound
+    assert clipped._q_target(-3.0, 0.9, np.array([1.0, 2.0])) == 0.0  # -1.2 clipped to the low bound
+    assert clipped._q_target(1.0, 0.9, np.array([1.0, 2.0])) == pytest.approx(2.8)  # inside: unchanged
+    with pytest.raises(ValueError, match="non-finite Q-learning target"):
+        model._q_target(0.0, 0.9, np.array([np.inf, 0.0]))
+    with pytest.raises(ValueError, match="non-finite Q-learning target"):
+        clipped._q_target(0.0, 0.9, np.array([np.nan, np.nan]))  # NaN is refused even with clipping
+
+
+def test_the_pass_learns_what_q_target_returns() -> None:
+    """Every learned target is ``_q_target``'s result, on ``r + gamma max Q(s')`` recalled during the pass."""
+    gamma = 0.5
+    calls: list[tuple[float, float, np.ndarray, float]] = []
+
+    class Recording(QIGMN):
+        def _q_target(self, reward: float, discount: float, q_next: np.ndarray) -> float:
+            target = super()._q_target(reward, discount, q_next)
+            calls.append((float(reward), float(discount), np.array(q_next), target))
+            return target
+
+    env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=4), max_episode_steps=10)])
+    model = Recording(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0)
+    learned, recalled = _record(model)
+    model.learn(4)  # one episode, terminated at t = 4, learned newest first
+    pass_recalls = [q for s_, q in recalled if s_.shape == (1,)]
+    assert len(calls) == len(learned) == len(pass_recalls) == 4
+    for (reward, discount, q_next, target), x, q in zip(calls, learned, pass_recalls):
+        t = round(float(x[0]) * 10)
+        assert reward == t + 1
+        assert discount == (0.0 if t == 3 else gamma)  # the last transition terminated
+        np.testing.assert_array_equal(q_next, q)  # the Q of s' recalled in the pass (no prior here)
+        assert target == reward + discount * q.max()
+        assert np.nansum(x[1:]) == target and np.isnan(x[1:]).sum() == 1
+
+
+def test_a_subclass_overriding_q_target_changes_what_is_learned() -> None:
+    """A constant target: every learned vector holds it, and the recalled Q of the taken action moves toward it."""
+    constant = 42.0
+
+    class ConstantTarget(QIGMN):
+        def _q_target(self, reward: float, discount: float, q_next: np.ndarray) -> float:
+            return constant
+
+    def make(cls: type[QIGMN]) -> QIGMN:
+        env = DummyVecEnv([lambda: ChainEnv(length=5)])
+        return cls(env=env, buffer_size=5, gamma=0.5, exploration_initial_eps=0.0, q_init=0.0, seed=0)
+
+    model, plain = make(ConstantTarget), make(QIGMN)
+    states = np.arange(5, dtype=np.float32)[:, None] / 10.0  # the states of one episode, t = 0..4
+    before = model.policy.q_values(states)
+    np.testing.assert_array_equal(before, plain.policy.q_values(states))  # same start
+    learned, _ = _record(model)
+    plain_learned, _ = _record(plain)
+    model.learn(5)  # one episode, one pass
+    plain.learn(5)
+    taken = [int(np.flatnonzero(~np.isnan(x[1:]))[0]) for x in learned]
+    assert taken == [int(np.flatnonzero(~np.isnan(x[1:]))[0]) for x in plain_learned]  # the same actions
+    assert [np.nansum(x[1:]) for x in learned] == [constant] * 5
+    assert all(np.nansum(x[1:]) != constant for x in plain_learned)  # the default would not learn it
+    order = [round(float(x[0]) * 10) for x in learned]  # the state t of each learned vector
+    after = model.policy.q_values(states)
+    for t, a in zip(order, taken):
+        assert abs(after[t, a] - constant) < abs(before[t, a] - constant)
+    plain_after = plain.policy.q_values(states)
+    assert np.abs(after[order, taken] - constant).max() < np.abs(plain_after[order, taken] - constant).min()
+
+
 # ---------------------------------------------------------------------------
 # Save / load
 # ---------------------------------------------------------------------------
@@ -367,10 +418,15 @@ def test_progress_bar() -> None:
 
 
 # ---------------------------------------------------------------------------
-# Paper's freeze-on-threshold trick
+# Paper's freeze-on-threshold trick, and the thaw and restart rules (EpisodeControl)
 # ---------------------------------------------------------------------------
 def test_freeze_on_threshold_stops_learning_and_exploring() -> None:
-    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=1.0, freeze_window=3, exploration_initial_eps=0.5)
+    model = QIGMN(
+        "CartPole-v1",
+        seed=0,
+        episode_control={"freeze_threshold": 1.0, "freeze_window": 3},
+        exploration_initial_eps=0.5,
+    )
     model.learn(300)
     assert model.frozen_ and model.exploration_rate == 0.0
     updates = model.igmn.n_updates_ + model.igmn.n_created_
@@ -378,8 +434,32 @@ def test_freeze_on_threshold_stops_learning_and_exploring() -> None:
     assert model.igmn.n_updates_ + model.igmn.n_created_ == updates
 
 
+def test_frozen_is_read_only_and_forced_through_the_episode_control() -> None:
+    plain = QIGMN("CartPole-v1", seed=0)
+    assert plain.episode_control is None and not plain.frozen_
+    with pytest.raises(AttributeError):
+        plain.frozen_ = True  # type: ignore[misc]
+    model = QIGMN(
+        "CartPole-v1",
+        seed=0,
+        episode_control={"freeze_threshold": 1e4},
+        exploration_initial_eps=1.0,
+        exploration_final_eps=1.0,
+        buffer_size=10,
+    )
+    model.learn(100)
+    assert not model.frozen_ and model.exploration_rate > 0.0
+    updates = model.igmn.n_updates_ + model.igmn.n_created_
+    assert updates > 0
+    model.episode_control.frozen = True
+    assert model.frozen_
+    model.learn(200, reset_num_timesteps=False)
+    assert model.exploration_rate == 0.0  # a frozen model acts greedily
+    assert model.igmn.n_updates_ + model.igmn.n_created_ == updates  # and learns nothing
+
+
 def _episode_ends(model: QIGMN, returns: list[float]) -> None:
-    """Report finished training episodes with these returns, as SB3's rollout loop does."""
+    """Report finished training episodes with these returns, one call each, as SB3's rollout loop does."""
     if model.ep_info_buffer is None:
         model.learn(1)  # builds SB3's episode buffers; one step ends no episode
     for r in returns:
@@ -387,7 +467,11 @@ def _episode_ends(model: QIGMN, returns: list[float]) -> None:
 
 
 def test_unfreeze_when_the_frozen_policy_stops_holding_up() -> None:
-    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, unfreeze_threshold=300.0)
+    model = QIGMN(
+        "CartPole-v1",
+        seed=0,
+        episode_control={"freeze_threshold": 450.0, "freeze_window": 3, "unfreeze_threshold": 300.0},
+    )
     _episode_ends(model, [500.0, 500.0, 400.0])  # mean 466.7
     assert model.frozen_
     _episode_ends(model, [350.0])  # mean 416.7: below the freeze level, above the unfreeze one
@@ -399,85 +483,114 @@ def test_unfreeze_when_the_frozen_policy_stops_holding_up() -> None:
 
 
 def test_a_freeze_is_final_without_unfreeze_threshold() -> None:
-    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3)
+    model = QIGMN("CartPole-v1", seed=0, episode_control={"freeze_threshold": 450.0, "freeze_window": 3})
     _episode_ends(model, [500.0, 500.0, 500.0, 10.0, 10.0, 10.0])
     assert model.frozen_
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"unfreeze_threshold": 300.0}, {"freeze_threshold": 450.0, "unfreeze_threshold": 450.0}]
+    ("episode_control", "match"),
+    [
+        # no freeze threshold: the dict is refused (EpisodeControl cannot be built without one)
+        ({"unfreeze_threshold": 300.0}, r"invalid QIGMN episode_control=\{'unfreeze_threshold': 300.0\}.*freeze_thr"),
+        ({"freeze_threshold": 450.0, "unfreeze_threshold": 450.0}, "invalid EpisodeControl argument unfreeze_thr"),
+    ],
 )
-def test_unfreeze_threshold_needs_a_higher_freeze_threshold(kwargs: dict) -> None:
-    with pytest.raises(ValueError, match="unfreeze_threshold"):
-        QIGMN("CartPole-v1", **kwargs)
+def test_unfreeze_threshold_needs_a_higher_freeze_threshold(episode_control: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        QIGMN("CartPole-v1", episode_control=episode_control)
 
 
 def test_no_freeze_below_threshold() -> None:
-    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=10_000.0, freeze_window=3).learn(300)
+    model = QIGMN("CartPole-v1", seed=0, episode_control={"freeze_threshold": 10_000.0, "freeze_window": 3})
+    model.learn(300)
     assert not model.frozen_
 
 
 def test_restart_after_restart_episodes_unfrozen_episodes() -> None:
-    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=4)
+    model = QIGMN(
+        "CartPole-v1",
+        seed=0,
+        episode_control={"freeze_threshold": 450.0, "freeze_window": 3, "restart_episodes": 4},
+    )
+    control = model.episode_control
     _episode_ends(model, [])  # SB3's episode buffers, no episode ended
     first = model.igmn
     first.learn(np.zeros(6))  # a component, so a new estimator is told apart from the old
     _episode_ends(model, [10.0, 10.0, 10.0])
-    assert model.igmn is first and model.n_restarts_ == 0
+    assert model.igmn is first and control.n_restarts == 0
     _episode_ends(model, [10.0])  # the fourth in a row not frozen
-    assert model.n_restarts_ == 1 and model.igmn is not first and model.igmn.n_components_ == 0
+    assert control.n_restarts == 1 and model.igmn is not first and model.igmn.n_components_ == 0
     assert model.policy.igmn is model.igmn  # the policy acts with the new model
-    assert len(model._train_returns) == 0  # the freeze rule judges the new model on its own returns
+    assert len(control._returns) == 0  # the freeze rule judges the new model on its own returns
     _episode_ends(model, [10.0, 10.0, 10.0, 10.0])
-    assert model.n_restarts_ == 2
+    assert control.n_restarts == 2
 
 
 def test_a_frozen_episode_resets_the_restart_count() -> None:
     model = QIGMN(
-        "CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, unfreeze_threshold=300.0, restart_episodes=5
+        "CartPole-v1",
+        seed=0,
+        episode_control={
+            "freeze_threshold": 450.0,
+            "freeze_window": 3,
+            "unfreeze_threshold": 300.0,
+            "restart_episodes": 5,
+        },
     )
-    # 2 unfrozen, then frozen by the third (mean 466.7) and 3 more frozen, then thawed (mean 40)
+    control = model.episode_control
+    # 2 unfrozen, then frozen by the third (mean 466.7), 3 more frozen, one more (mean 336.7: held), then
+    # thawed by the second 10 (mean 173.3), which counts as unfrozen, as does the 100 after it.
     _episode_ends(model, [400.0, 500.0, 500.0, 500.0, 500.0, 500.0, 10.0, 10.0, 100.0])
-    assert not model.frozen_ and model.n_restarts_ == 0
-    _episode_ends(model, [10.0, 10.0, 10.0, 10.0])  # the 5th unfrozen episode since the freeze ended
-    assert model.n_restarts_ == 1
+    assert not model.frozen_ and control.n_restarts == 0 and control._unfrozen_in_a_row == 2
+    _episode_ends(model, [10.0, 10.0])  # 4 since the thaw (8 unfrozen in all: the freeze reset the count)
+    assert control.n_restarts == 0
+    _episode_ends(model, [10.0])  # the 5th unfrozen episode since the freeze ended
+    assert control.n_restarts == 1 and control._unfrozen_in_a_row == 0
 
 
 def test_one_episode_tries_as_the_cartpole_configs_use_them() -> None:
-    # freeze_window 1 and restart_episodes 1 (docs/tuning.md, thirteenth sweep): each model is judged on
-    # one episode; a frozen one that falls below the unfreeze level is replaced at once.
+    # freeze_window 1 and restart_episodes 1 (docs/research/tuning.md, thirteenth sweep): each model is judged
+    # on one episode; a frozen one that falls below the unfreeze level is replaced at once.
     model = QIGMN(
         "CartPole-v1",
         seed=0,
-        freeze_threshold=475.0,
-        freeze_window=1,
-        unfreeze_threshold=400.0,
-        restart_episodes=1,
-        prior_scale=10.0,
+        episode_control={
+            "freeze_threshold": 475.0,
+            "freeze_window": 1,
+            "unfreeze_threshold": 400.0,
+            "restart_episodes": 1,
+        },
+        prior={"scale": 10.0},
     )
+    control = model.episode_control
     _episode_ends(model, [])
     priors = [model.prior_weights_]
     _episode_ends(model, [474.0])  # one below the threshold: replaced
-    assert model.n_restarts_ == 1 and not model.frozen_
+    assert control.n_restarts == 1 and not model.frozen_
     priors.append(model.prior_weights_)
     _episode_ends(model, [475.0])  # one at it: frozen, kept
-    assert model.frozen_ and model.n_restarts_ == 1
+    assert model.frozen_ and control.n_restarts == 1
     _episode_ends(model, [400.0, 500.0])  # not below the unfreeze level: still frozen, still the same model
-    assert model.frozen_ and model.n_restarts_ == 1 and model.prior_weights_ is priors[-1]
+    assert model.frozen_ and control.n_restarts == 1 and model.prior_weights_ is priors[-1]
     _episode_ends(model, [399.0])  # thawed by one episode, and that unfrozen episode ends the model
-    assert not model.frozen_ and model.n_restarts_ == 2 and len(model._train_returns) == 0
+    assert not model.frozen_ and control.n_restarts == 2 and len(control._returns) == 0
     assert not any(np.array_equal(model.prior_weights_, w) for w in priors)
 
 
 def test_unfreeze_margin_judges_the_frozen_spell_against_a_rising_bar() -> None:
-    # Acrobot-v1's config (docs/tuning.md, fifteenth sweep): after n episodes played frozen, thaw when
-    # their mean falls below freeze_threshold - margin / sqrt(n). The bars here: n=1 -130, n=4 -115,
+    # Acrobot-v1's config (docs/research/tuning.md, fifteenth sweep): after n episodes played frozen, thaw
+    # when their mean falls below freeze_threshold - margin / sqrt(n). The bars here: n=1 -130, n=4 -115,
     # n=9 -110.
     model = QIGMN(
-        "Acrobot-v1", seed=0, freeze_threshold=-100.0, freeze_window=1, unfreeze_margin=30.0, max_components=1
+        "Acrobot-v1",
+        seed=0,
+        episode_control={"freeze_threshold": -100.0, "freeze_window": 1, "unfreeze_margin": 30.0},
+        max_components=1,
     )
+    control = model.episode_control
     _episode_ends(model, [-60.0])  # frozen; the lucky episode is not part of the spell
-    assert model.frozen_ and model._spell_returns == []
+    assert model.frozen_ and control._spell == []
     _episode_ends(model, [-130.0])  # mean -130, not below -130
     assert model.frozen_
     _episode_ends(model, [-100.0, -100.0, -130.0])  # mean of 4: -115.0, not below -115
@@ -487,44 +600,31 @@ def test_unfreeze_margin_judges_the_frozen_spell_against_a_rising_bar() -> None:
     _episode_ends(model, [-130.0])  # mean of 9: (-860 - 130) / 9 = -110.0, against -110: held
     assert model.frozen_
     _episode_ends(model, [-101.0])  # mean of 10: -109.1 against -109.49: still held
-    assert model.frozen_ and len(model._spell_returns) == 10
+    assert model.frozen_ and len(control._spell) == 10
     _episode_ends(model, [-120.0])  # mean of 11: -110.09 against -109.05: thawed
-    assert not model.frozen_ and model._spell_returns == []
+    assert not model.frozen_ and control._spell == []
     spell = [-130.0, -100.0, -100.0, -130.0, -100.0, -100.0, -100.0, -100.0, -130.0, -101.0, -120.0]
     means = np.cumsum(spell) / np.arange(1, len(spell) + 1)
     bars = -100.0 - 30.0 / np.sqrt(np.arange(1, len(spell) + 1))
     assert np.flatnonzero(means < bars).tolist() == [len(spell) - 1]  # the direct computation agrees
     _episode_ends(model, [-200.0])  # unfrozen: a bad episode is not a spell episode
-    assert model._spell_returns == [] and not model.frozen_
-    _episode_ends(model, [-90.0, -139.0])  # frozen again: the new spell starts empty, -139 thaws it at once
+    assert control._spell == [] and not model.frozen_
+    _episode_ends(model, [-90.0])  # frozen again: the new spell starts empty
+    assert model.frozen_ and control._spell == []
+    _episode_ends(model, [-139.0])  # -139 < -130 thaws it at once
     assert not model.frozen_
-
-
-def test_merge_threshold_merges_once_after_every_stack() -> None:
-    # A threshold every pair meets: one merge pass pairs all components, leaving ceil(K / 2).
-    env = make_vec_env(lambda: ChainEnv(length=4), n_envs=1, seed=0)
-    model = QIGMN(env=env, buffer_size=10, seed=0, delta=0.001, igmn_kwargs={"merge_threshold": 1e9})
-    k_after, created = 0, 0
-    for _ in range(3):  # one 4-step episode, so one stack, per call
-        model.learn(4, reset_num_timesteps=False)
-        k_before_merge = k_after + model.igmn.n_created_ - created
-        k_after, created = model.igmn.n_components_, model.igmn.n_created_
-        assert k_before_merge >= 2 and k_after == math.ceil(k_before_merge / 2)
-    assert model.igmn.n_components_ == model.igmn.n_created_ - model.igmn.n_merged_
-    plain = QIGMN(env=make_vec_env(lambda: ChainEnv(length=4), n_envs=1, seed=0), buffer_size=10, seed=0, delta=0.001)
-    plain.learn(12)
-    assert plain.igmn.n_merged_ == 0 and plain.igmn.n_components_ == plain.igmn.n_created_
 
 
 def test_restart_counts_the_episodes_of_every_env_and_keeps_their_stacks() -> None:
     # Two envs whose 4-step episodes end together: 2 episodes end at env steps 4, 8 and 12, counted
     # in one shared count (SB3's num_timesteps counts both envs: 8 per 4 env steps).
     env = make_vec_env(lambda: ChainEnv(length=4), n_envs=2, seed=0)
-    model = QIGMN(env=env, buffer_size=10, seed=0, freeze_threshold=1e4, restart_episodes=3)
+    model = QIGMN(env=env, buffer_size=10, seed=0, episode_control={"freeze_threshold": 1e4, "restart_episodes": 3})
+    control = model.episode_control
     model.learn(16)  # the 3rd episode (env step 8) restarts, the 4th starts the new count
-    assert model.n_restarts_ == 1 and model._episodes_unfrozen == 1
+    assert control.n_restarts == 1 and control._unfrozen_in_a_row == 1
     model.learn(8, reset_num_timesteps=False)  # 6 episodes: the second restart, at env step 12
-    assert model.n_restarts_ == 2 and model._episodes_unfrozen == 0
+    assert control.n_restarts == 2 and control._unfrozen_in_a_row == 0
     # The restart comes before the stacks of the ending episodes are learned: the new model holds
     # exactly those 2 x 4 transitions, one IGMN update or creation each, from both envs.
     assert model.igmn.n_updates_ + model.igmn.n_created_ == 8
@@ -536,41 +636,104 @@ def test_restart_learns_episode_false_drops_the_stacks_under_way_and_only_those(
     # model's steps and are dropped; the stacks after them are learned as usual.
     env = make_vec_env(lambda: ChainEnv(length=4), n_envs=2, seed=0)
     model = QIGMN(
-        env=env, buffer_size=10, seed=0, freeze_threshold=1e4, restart_episodes=3, restart_learns_episode=False
+        env=env,
+        buffer_size=10,
+        seed=0,
+        episode_control={"freeze_threshold": 1e4, "restart_episodes": 3, "restart_learns_episode": False},
     )
+    control = model.episode_control
     model.learn(8)  # env step 4: 2 episodes, no restart; both stacks learned into the first model
     first = model.igmn
     assert first.n_updates_ + first.n_created_ == 8
     model.learn(8, reset_num_timesteps=False)  # env step 8: the 3rd episode restarts
-    assert model.n_restarts_ == 1 and model.igmn is not first
+    assert control.n_restarts == 1 and model.igmn is not first
     assert model.igmn.n_updates_ + model.igmn.n_created_ == 0 and model.replay_buffer.size() == 0
     assert first.n_updates_ + first.n_created_ == 8  # the old model did not learn them either
     model.learn(8, reset_num_timesteps=False)  # env step 12: episodes 2 and 3 of the new count: restart
-    assert model.n_restarts_ == 2 and model.igmn.n_updates_ + model.igmn.n_created_ == 0
+    assert control.n_restarts == 2 and model.igmn.n_updates_ + model.igmn.n_created_ == 0
     model.learn(8, reset_num_timesteps=False)  # env step 16: 2 episodes, no restart: both learned
-    assert model.n_restarts_ == 2 and model.igmn.n_updates_ + model.igmn.n_created_ == 8
+    assert control.n_restarts == 2 and model.igmn.n_updates_ + model.igmn.n_created_ == 8
 
 
 @pytest.mark.parametrize("bad", ["no", 0, None])
 def test_bad_restart_learns_episode(bad: Any) -> None:
-    with pytest.raises(ValueError, match="restart_learns_episode"):
-        QIGMN("CartPole-v1", restart_learns_episode=bad)
+    with pytest.raises(ValueError, match="invalid EpisodeControl argument restart_learns_episode="):
+        QIGMN("CartPole-v1", episode_control={"freeze_threshold": 450.0, "restart_learns_episode": bad})
 
 
 def test_restart_survives_save_and_load(tmp_path: Path) -> None:
-    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=3)
+    model = QIGMN(
+        "CartPole-v1",
+        seed=0,
+        episode_control={"freeze_threshold": 450.0, "freeze_window": 3, "restart_episodes": 3},
+    )
     _episode_ends(model, [10.0, 10.0, 10.0, 10.0])
     model.save(tmp_path / "m")
     loaded = QIGMN.load(tmp_path / "m", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
-    assert loaded.restart_episodes == 3 and loaded.n_restarts_ == 1 and loaded._episodes_unfrozen == 1
+    control = loaded.episode_control
+    assert isinstance(control, EpisodeControl) and control is not model.episode_control
+    assert control.restart_episodes == 3 and control.n_restarts == 1 and control._unfrozen_in_a_row == 1
+    assert list(control._returns) == [10.0] and control._returns.maxlen == 3
 
 
-def test_prior_scale_adds_a_random_linear_prior_to_the_recalled_q() -> None:
+def test_episode_control_messages_at_verbose_2_only(capsys: pytest.CaptureFixture[str]) -> None:
+    """Every decision is printed at verbose 2 (with the step and the reason), none at verbose 0 or 1."""
+
+    def qigmn_lines(verbose: int, episode_control: dict) -> list[str]:
+        env = make_vec_env(lambda: ChainEnv(length=5), n_envs=1, seed=0)  # every episode returns 1 + ... + 5
+        QIGMN(env=env, buffer_size=10, seed=0, verbose=verbose, episode_control=episode_control).learn(10)
+        return [line for line in capsys.readouterr().out.splitlines() if line.startswith("QIGMN")]
+
+    restarts = {"freeze_threshold": 1e4, "restart_episodes": 1}
+    assert qigmn_lines(2, restarts) == [
+        "QIGMN: restart at step 5 (1 episode in a row unfrozen)",
+        "QIGMN: restart at step 10 (1 episode in a row unfrozen)",
+    ]
+    assert qigmn_lines(2, {"freeze_threshold": 1e4, "restart_episodes": 2}) == [
+        "QIGMN: restart at step 10 (2 episodes in a row unfrozen)"
+    ]
+    assert qigmn_lines(2, {"freeze_threshold": 15.0, "freeze_window": 1}) == [
+        "QIGMN: frozen at step 5 (mean return 15.0 of the last 1)"
+    ]
+    assert qigmn_lines(1, restarts) == []
+    assert qigmn_lines(0, restarts) == []
+    assert qigmn_lines(1, {"freeze_threshold": 15.0, "freeze_window": 1}) == []
+
+
+def test_episode_control_and_prior_take_objects_as_well_as_dicts() -> None:
+    control, prior = EpisodeControl(450.0, freeze_window=3), RandomPrior(5.0, features=[1, 3])
+    model = QIGMN("CartPole-v1", seed=0, episode_control=control, prior=prior)
+    assert model.episode_control is control and model.prior is prior
+    assert model.prior.features == (1, 3)
+    np.testing.assert_array_equal(model.prior_weights_[:, [0, 2]], 0.0)  # type: ignore[index]
+    _episode_ends(model, [500.0, 500.0, 500.0])
+    assert control.frozen and model.frozen_
+    from_dict = QIGMN("CartPole-v1", seed=0, episode_control={"freeze_threshold": 450.0}, prior={"scale": 5.0})
+    assert isinstance(from_dict.episode_control, EpisodeControl) and from_dict.episode_control.freeze_window == 100
+    assert isinstance(from_dict.prior, RandomPrior) and from_dict.prior.features is None
+    plain = QIGMN("CartPole-v1", seed=0)
+    assert plain.episode_control is None and plain.prior is None and plain.prior_weights_ is None
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"episode_control": 475.0}, "QIGMN episode_control must be a dict of EpisodeControl arguments"),
+        ({"episode_control": [475.0]}, "QIGMN episode_control must be a dict"),
+        ({"prior": 10.0}, "QIGMN prior must be a dict of RandomPrior arguments or a RandomPrior"),
+    ],
+)
+def test_episode_control_and_prior_of_another_type_raise_type_error(kwargs: dict, match: str) -> None:
+    with pytest.raises(TypeError, match=match):
+        QIGMN("CartPole-v1", **kwargs)
+
+
+def test_prior_adds_a_random_linear_prior_to_the_recalled_q() -> None:
     obs = np.random.default_rng(0).uniform(-0.5, 0.5, size=(64, 4)).astype(np.float32)
     plain = QIGMN("CartPole-v1", seed=0)
     assert plain.prior_weights_ is None and plain.policy.prior_weights is None
     np.testing.assert_array_equal(plain.policy.q_values(obs), plain.igmn.recall(obs.astype(np.float64), 4))
-    model = QIGMN("CartPole-v1", seed=0, q_init=3.0, prior_scale=10.0)
+    model = QIGMN("CartPole-v1", seed=0, q_init=3.0, prior={"scale": 10.0})
     w = model.prior_weights_
     assert w is not None and w.shape == (2, 4) and np.all(w != 0) and model.policy.prior_weights is w
     assert 3.0 < np.std(w) < 30.0  # N(0, 10^2): a scale-1 or scale-100 draw would fail this
@@ -584,12 +747,12 @@ def test_prior_scale_adds_a_random_linear_prior_to_the_recalled_q() -> None:
     assert np.all(plain.predict(obs, deterministic=True)[0] == 0)  # without it: one action everywhere
 
 
-def test_prior_scale_bootstraps_from_the_full_q_and_learns_the_residual() -> None:
+def test_prior_bootstraps_from_the_full_q_and_learns_the_residual() -> None:
     """Target = r + gamma max_a (Q_igmn(s', a) + W_a . s'); the IGMN learns target - W_a . s."""
     gamma = 0.5
     env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=100), max_episode_steps=3)])
     model = QIGMN(
-        env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, prior_scale=2.0, seed=0
+        env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, prior={"scale": 2.0}, seed=0
     )
     w = model.prior_weights_
     assert w is not None
@@ -607,25 +770,31 @@ def test_prior_scale_bootstraps_from_the_full_q_and_learns_the_residual() -> Non
 
 
 def test_prior_is_redrawn_at_a_restart_and_kept_by_save_load(tmp_path: Path) -> None:
-    model = QIGMN("CartPole-v1", seed=0, freeze_threshold=450.0, freeze_window=3, restart_episodes=2, prior_scale=5.0)
+    model = QIGMN(
+        "CartPole-v1",
+        seed=0,
+        episode_control={"freeze_threshold": 450.0, "freeze_window": 3, "restart_episodes": 2},
+        prior={"scale": 5.0},
+    )
     first = model.prior_weights_
     _episode_ends(model, [10.0, 10.0])
-    assert model.n_restarts_ == 1 and model.prior_weights_ is not None
+    assert model.episode_control.n_restarts == 1 and model.prior_weights_ is not None
     assert not np.array_equal(model.prior_weights_, first)  # a new model is a new random linear policy
     assert model.policy.prior_weights is model.prior_weights_
     model.learn(300, reset_num_timesteps=False)
     model.save(tmp_path / "m")
     loaded = QIGMN.load(tmp_path / "m", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
     np.testing.assert_array_equal(loaded.prior_weights_, model.prior_weights_)
+    assert isinstance(loaded.prior, RandomPrior) and loaded.prior.scale == 5.0
     obs = np.random.default_rng(1).uniform(-0.5, 0.5, size=(32, 4)).astype(np.float32)
     np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
 
 
 def test_prior_features_zero_the_columns_the_prior_does_not_read(tmp_path: Path) -> None:
     """The chosen columns keep the full prior's draws, the others are 0, at setup and at every restart."""
-    kwargs = dict(seed=3, freeze_threshold=-100.0, freeze_window=1, restart_episodes=1, prior_scale=30.0)
-    full = QIGMN("Acrobot-v1", **kwargs)
-    model = QIGMN("Acrobot-v1", prior_features=[4, 5], **kwargs)
+    control = {"freeze_threshold": -100.0, "freeze_window": 1, "restart_episodes": 1}
+    full = QIGMN("Acrobot-v1", seed=3, episode_control=control, prior={"scale": 30.0})
+    model = QIGMN("Acrobot-v1", seed=3, episode_control=control, prior={"scale": 30.0, "features": [4, 5]})
     w = model.prior_weights_
     assert w is not None and w.shape == (3, 6)
     np.testing.assert_array_equal(w[:, :4], 0.0)
@@ -638,11 +807,11 @@ def test_prior_features_zero_the_columns_the_prior_does_not_read(tmp_path: Path)
     np.testing.assert_allclose(model.policy.q_values(obs), expected, rtol=1e-12)
     _episode_ends(model, [-500.0])
     redrawn = model.prior_weights_
-    assert model.n_restarts_ == 1 and redrawn is not None and not np.array_equal(redrawn, w)
+    assert model.episode_control.n_restarts == 1 and redrawn is not None and not np.array_equal(redrawn, w)
     np.testing.assert_array_equal(redrawn[:, :4], 0.0)
     model.save(tmp_path / "m")
     loaded = QIGMN.load(tmp_path / "m")
-    assert loaded.prior_features == (4, 5)
+    assert loaded.prior.features == (4, 5)
     np.testing.assert_array_equal(loaded.prior_weights_, redrawn)
 
 
@@ -650,18 +819,10 @@ def test_prior_features_past_the_observation_raise_and_close_the_env(monkeypatch
     env = DummyVecEnv([lambda: gym.make("CartPole-v1")])
     closed: list[bool] = []
     monkeypatch.setattr(env, "close", lambda: closed.append(True))
-    with pytest.raises(ValueError, match=r"prior_features=\[4\]: the observation has 4 dims"):
-        QIGMN(env=env, prior_scale=10.0, prior_features=[4])
+    match = r"invalid RandomPrior argument features=\[4\]: the observation has 4 dims \(indices 0 to 3\)"
+    with pytest.raises(ValueError, match=match):
+        QIGMN(env=env, prior={"scale": 10.0, "features": [4]})
     assert closed == [True]  # the env QIGMN built its check on is not leaked
-
-
-def test_thompson_samples_around_the_q_with_its_prior() -> None:
-    # At temperature 0 the sample is the conditional mean: the Thompson action must be the greedy one.
-    model = QIGMN("CartPole-v1", seed=0, exploration="thompson", thompson_scale=0.0, prior_scale=10.0)
-    obs = np.random.default_rng(2).uniform(-0.5, 0.5, size=(64, 4)).astype(np.float32)
-    actions = model._thompson_actions(obs)
-    np.testing.assert_array_equal(actions, model.predict(obs, deterministic=True)[0])
-    assert 0 < actions.sum() < len(actions)  # the prior splits the states between the actions
 
 
 def test_policy_refuses_prior_weights_of_the_wrong_shape() -> None:
@@ -674,16 +835,17 @@ def test_policy_refuses_prior_weights_of_the_wrong_shape() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs",
+    ("episode_control", "match"),
     [
-        {"restart_episodes": 0, "freeze_threshold": 450.0},
-        {"restart_episodes": 2.5, "freeze_threshold": 450.0},
-        {"restart_episodes": 50},  # no freeze rule: nothing would ever reset the count
+        ({"restart_episodes": 0, "freeze_threshold": 450.0}, "invalid EpisodeControl argument restart_episodes=0"),
+        ({"restart_episodes": 2.5, "freeze_threshold": 450.0}, "invalid EpisodeControl argument restart_episodes=2.5"),
+        # no freeze rule: nothing would ever reset the count, and the dict is refused
+        ({"restart_episodes": 50}, r"invalid QIGMN episode_control=\{'restart_episodes': 50\}.*'freeze_threshold'"),
     ],
 )
-def test_bad_restart_episodes(kwargs: dict) -> None:
-    with pytest.raises(ValueError, match="restart_episodes"):
-        QIGMN("CartPole-v1", **kwargs)
+def test_bad_restart_episodes(episode_control: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        QIGMN("CartPole-v1", episode_control=episode_control)
 
 
 # ---------------------------------------------------------------------------
@@ -721,20 +883,30 @@ def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:
         ({"buffer_size": 0}, "buffer_size"),
         ({"novelty": "some"}, "novelty"),
         ({"obs_range": [1.0, 2.0]}, "obs_range"),
-        ({"thompson_scale": -0.5}, "thompson_scale"),
-        ({"prior_scale": -1.0}, "prior_scale"),
-        ({"prior_scale": float("nan")}, "prior_scale"),
-        ({"prior_scale": "big"}, "prior_scale"),
-        ({"prior_features": [0], "prior_scale": 0.0}, r"prior_features=\[0\]: .*the prior is off"),
-        ({"prior_features": [], "prior_scale": 10.0}, "prior_features"),
-        ({"prior_features": [1, 1], "prior_scale": 10.0}, "prior_features"),
-        ({"prior_features": [-1], "prior_scale": 10.0}, "prior_features"),
-        ({"prior_features": [0.5], "prior_scale": 10.0}, "prior_features"),
-        ({"unfreeze_margin": 30.0}, "unfreeze_margin"),  # no freeze_threshold: no bar to fall below
-        ({"unfreeze_margin": -1.0, "freeze_threshold": 400.0}, "unfreeze_margin"),
-        ({"unfreeze_margin": float("inf"), "freeze_threshold": 400.0}, "unfreeze_margin"),
-        ({"exploration_hold_mu": 1.0}, "exploration_hold_mu"),
-        ({"exploration_hold_mu": "long"}, "exploration_hold_mu"),
+        ({"prior": {"scale": -1.0}}, r"invalid RandomPrior argument scale=-1.0"),
+        ({"prior": {"scale": float("nan")}}, r"invalid RandomPrior argument scale=nan"),
+        ({"prior": {"scale": "big"}}, r"invalid RandomPrior argument scale='big'"),
+        ({"prior": {"scale": 0.0, "features": [0]}}, r"invalid RandomPrior argument scale=0.0"),  # off: prior=None
+        ({"prior": {"scale": 10.0, "features": []}}, r"invalid RandomPrior argument features=\[\]"),
+        ({"prior": {"scale": 10.0, "features": [1, 1]}}, r"invalid RandomPrior argument features=\[1, 1\]"),
+        ({"prior": {"scale": 10.0, "features": [-1]}}, r"invalid RandomPrior argument features=\[-1\]"),
+        ({"prior": {"scale": 10.0, "features": [0.5]}}, r"invalid RandomPrior argument features=\[0.5\]"),
+        ({"prior": {"features": [0]}}, r"invalid QIGMN prior=\{'features': \[0\]\}.*'scale'"),  # no scale
+        ({"prior": {"scale": 1.0, "feature": [0]}}, r"invalid QIGMN prior=.*'feature'"),  # an unknown key
+        # no freeze_threshold: no bar to fall below, and the dict is refused
+        ({"episode_control": {"unfreeze_margin": 30.0}}, r"invalid QIGMN episode_control=\{'unfreeze_margin': 30.0\}"),
+        (
+            {"episode_control": {"unfreeze_margin": -1.0, "freeze_threshold": 400.0}},
+            "invalid EpisodeControl argument unfreeze_margin=-1.0",
+        ),
+        (
+            {"episode_control": {"unfreeze_margin": float("inf"), "freeze_threshold": 400.0}},
+            "invalid EpisodeControl argument unfreeze_margin=inf",
+        ),
+        (
+            {"episode_control": {"freeze_threshold": 400.0, "freeze_windows": 3}},  # an unknown key
+            r"invalid QIGMN episode_control=\{'freeze_threshold': 400.0, 'freeze_windows': 3\}.*'freeze_windows'",
+        ),
         # QIGMN's own argument, passed through igmn_kwargs: was a bare TypeError from inside _setup_model
         ({"igmn_kwargs": {"max_components": 1}}, r"'max_components' is set by QIGMN.*QIGMN\(max_components="),
         ({"igmn_kwargs": {"mean_ini": 1.0}}, r"'mean_ini' is set by QIGMN.*q_init"),
@@ -759,8 +931,35 @@ def test_every_igmn_argument_qigmn_sets_is_refused_in_igmn_kwargs(monkeypatch: p
 
     monkeypatch.setattr(qigmn_module, "IGMN", recording_igmn)
     QIGMN("CartPole-v1")
-    defaults_overridable = {"missing_covariance", "covariance_rate"}  # QIGMN's defaults, igmn_kwargs may change
+    defaults_overridable = {"missing_covariance"}  # QIGMN's default, igmn_kwargs may change it
     assert set(captured) - defaults_overridable == set(qigmn_module._IGMN_KWARGS_SET_BY_QIGMN)
+
+
+def test_v_min_and_sp_min_go_through_igmn_kwargs() -> None:
+    model = QIGMN("CartPole-v1", seed=0, igmn_kwargs={"v_min": 5.0, "sp_min": 3.0})
+    assert model.igmn.v_min == 5.0 and model.igmn.sp_min == 3.0
+    assert model.igmn.missing_covariance == "impute"  # QIGMN's default, kept beside them
+    assert QIGMN("CartPole-v1", igmn_kwargs={"missing_covariance": "keep"}).igmn.missing_covariance == "keep"
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("v_min", 5.0),
+        ("sp_min", 3.0),
+        ("freeze_threshold", 475.0),  # now episode_control={"freeze_threshold": ...}
+        ("restart_episodes", 1),
+        ("prior_scale", 10.0),  # now prior={"scale": ...}
+        ("prior_features", [0]),
+        ("planner_kwargs", {}),  # now the IGMNPlanner algorithm
+        ("exploration", "thompson"),
+        ("thompson_scale", 1.0),
+        ("exploration_hold_mu", 2.0),
+    ],
+)
+def test_arguments_of_the_old_api_are_refused(name: str, value: Any) -> None:
+    with pytest.raises(TypeError, match=f"unexpected keyword argument '{name}'"):
+        QIGMN("CartPole-v1", **{name: value})
 
 
 @pytest.mark.parametrize(("bad", "match"), [("obs", "non-finite observation"), ("reward", "non-finite reward")])
@@ -828,21 +1027,3 @@ def test_buffer_keeps_one_stack_per_env() -> None:
     for t in range(3):
         push([t, 30 + t], [False, False])
     assert buf.full and buf.pos == 3 and buf.ready_envs().tolist() == [0, 1]
-
-
-@pytest.mark.parametrize("scale", [1.0, 0.5])
-def test_thompson_exploration_samples_the_conditional_gaussian(scale: float) -> None:
-    """P(action 1) equals P(Q1 > Q0) under the recalled N(mean, scale**2 cov), computed directly."""
-    from scipy.stats import norm
-
-    model = QIGMN("CartPole-v1", seed=0, exploration="thompson", exploration_initial_eps=0.0).learn(600)
-    model.thompson_scale = scale  # the same model, sampled at another temperature
-    obs = np.zeros(4, dtype=np.float32)
-    mean, cov = model.igmn.recall(obs.astype(np.float64), 4, return_cov=True)
-    p1 = norm.cdf((mean[1] - mean[0]) / (scale * np.sqrt(cov[0, 0] + cov[1, 1] - 2 * cov[0, 1])))
-    assert 0.01 < p1 < 0.99  # a state where the two scales give distinguishable probabilities
-    np.random.seed(1)
-    actions = model.predict(np.tile(obs, (20_000, 1)))[0]
-    assert abs(actions.mean() - p1) < 4 * np.sqrt(p1 * (1 - p1) / 20_000) + 1e-3
-    greedy = model.predict(obs, deterministic=True)[0]
-    assert greedy == int(np.argmax(mean))

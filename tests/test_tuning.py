@@ -66,6 +66,7 @@ def _running_trial_of(study: optuna.Study, pid: int) -> optuna.trial.FrozenTrial
     return None
 
 
+@pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning")
 def test_a_postgres_study_loses_no_trial_to_a_killed_worker(tmp_path: Path) -> None:
     url = _postgres_url()
     name, n_trials = f"kill-{uuid.uuid4().hex[:8]}", 8
@@ -98,10 +99,12 @@ def test_a_postgres_study_loses_no_trial_to_a_killed_worker(tmp_path: Path) -> N
         f"trials left RUNNING: {[t.number for t in trials if t.state == TrialState.RUNNING]}"
     )
     assert states.count(TrialState.COMPLETE) == n_trials
-    assert next(t for t in trials if t.number == killed.number).state == TrialState.FAIL
+    failed = next(t for t in trials if t.number == killed.number)
+    assert failed.state == TrialState.FAIL
     retries = [t for t in trials if RetryHeartbeatStaleTrialCallback.retried_trial_number(t) == killed.number]
     assert retries and retries[-1].state == TrialState.COMPLETE
-    assert retries[-1].params == killed.params  # the retry ran the killed trial's parameters
+    # The retry ran with the parameters the killed trial had drawn before it died (the rest drawn afresh).
+    assert failed.params and failed.params.items() <= retries[-1].params.items()
 
 
 def test_merge_draw_keeps_the_config_keys_of_nested_dicts() -> None:
@@ -124,8 +127,8 @@ def test_is_database_url() -> None:
 
 
 def test_censored_episodes_before_solve() -> None:
-    solved = [0.0] * 10 + [200.0] * 100
-    assert censored_episodes_before_solve(solved, 195.0) == 10.0
+    solved = [0.0] * 10 + [200.0] * 100  # the window from episode 8 holds 2 zeros: mean 196 >= 195
+    assert censored_episodes_before_solve(solved, 195.0) == 8.0
     unsolved = [0.0] * 150
     assert censored_episodes_before_solve(unsolved, 195.0) == 51.0
     # Stopped early by a step budget: censored at the episode budget, never better than a full run.

@@ -11,14 +11,29 @@ import numpy as np
 import pytest
 import yaml
 
-from sb3_qigmn import QIGMN
+from sb3_qigmn import QIGMN, IGMNPlanner
+from sb3_qigmn.episode_control import EpisodeControl, RandomPrior
 from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_before_solve
-from sb3_qigmn.zoo import DEFAULT_CONFIG, convert_qigmn_params, main, register, sample_qigmn_params
+from sb3_qigmn.tuning import merge_draw
+from sb3_qigmn.zoo import (
+    DEFAULT_CONFIG,
+    DEFAULT_CONFIGS,
+    convert_qigmn_params,
+    main,
+    register,
+    sample_igmn_planner_params,
+    sample_qigmn_params,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from episodes_to_solve import summarize, target_lines  # noqa: E402
 
 CONFIG = yaml.safe_load(DEFAULT_CONFIG.read_text())
+CONFIGS = {algo: yaml.safe_load(path.read_text()) for algo, path in DEFAULT_CONFIGS.items()}
+ENTRIES = [(algo, env) for algo, config in CONFIGS.items() for env in config]
+CLASSES = {"qigmn": QIGMN, "igmn_planner": IGMNPlanner}
+# Constructor arguments the model keeps as objects built from the config's dicts: attribute and class.
+COMPOSED = {"episode_control": EpisodeControl, "prior": RandomPrior}
 
 
 # ---------------------------------------------------------------------------
@@ -71,23 +86,44 @@ def test_recorder_stops_at_the_episode_budget_and_when_solved() -> None:
 # ---------------------------------------------------------------------------
 # Configs and launcher
 # ---------------------------------------------------------------------------
-@pytest.mark.parametrize("env_id", ["CartPole-v0", "CartPole-v1", "MountainCar-v0", "Acrobot-v1"])
-def test_config_builds_a_model_for_every_env(env_id: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("algo", "env_id"), ENTRIES)
+def test_config_builds_a_model_for_every_env(algo: str, env_id: str, tmp_path: Path) -> None:
     from rl_zoo3.exp_manager import ExperimentManager
 
     register()
-    assert CONFIG[env_id]["policy"] == "IGMNPolicy" and CONFIG[env_id]["n_timesteps"] > 0
+    entry = CONFIGS[algo][env_id]
+    assert entry["policy"] == next(iter(CLASSES[algo].policy_aliases)) and entry["n_timesteps"] > 0
     assert env_id in SOLVE_THRESHOLDS
     exp = ExperimentManager(
-        Namespace(), "qigmn", env_id, str(tmp_path), eval_freq=-1, seed=0, verbose=0, config=str(DEFAULT_CONFIG)
+        Namespace(), algo, env_id, str(tmp_path), eval_freq=-1, seed=0, verbose=0, config=str(DEFAULT_CONFIGS[algo])
     )
     model, saved = exp.setup_experiment()
-    assert isinstance(model, QIGMN)
-    for key, value in CONFIG[env_id].items():
-        if key not in ("n_timesteps", "policy", "n_envs", "env_kwargs", "learning_rate", "igmn_kwargs"):
+    assert isinstance(model, CLASSES[algo])
+    for key, value in entry.items():
+        if key in ("n_timesteps", "policy", "n_envs", "env_kwargs", "learning_rate"):
+            continue
+        if key in COMPOSED:  # built from the dict: each key is an attribute of the object
+            assert isinstance(getattr(model, key), COMPOSED[key])
+            for name, v in value.items():
+                assert getattr(getattr(model, key), name) == (tuple(v) if isinstance(v, list) else v), (key, name)
+        elif algo == "igmn_planner" and key not in ("gamma", "exploration_initial_eps", "exploration_final_eps"):
+            assert model.planner_kwargs[key] == value, key
+        else:
             expected = tuple(value) if isinstance(value, list) else value
             assert getattr(model, key) == expected, key
     model.learn(300)
+
+
+def test_every_entry_has_at_most_one_comment_line() -> None:
+    """Product YAML (issue 23): an entry says in one line what it is tuned for, the history lives in docs/research/."""
+    for path in DEFAULT_CONFIGS.values():
+        entries: dict[str, list[str]] = {}
+        for line in path.read_text().splitlines():
+            if line and not line[0].isspace() and not line.startswith("#"):
+                entries[line] = []  # a top-level key: an env's entry starts
+            elif entries and ("#" in line):
+                entries[next(reversed(entries))].append(line)
+        assert entries and all(len(comments) <= 1 for comments in entries.values()), (path.name, entries)
 
 
 def _train_args(n_timesteps: int, extra: str = "") -> list[str]:
@@ -179,13 +215,18 @@ def test_sampled_trials_keep_the_config_and_build_a_model(env_id: str, tmp_path:
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0), direction="maximize")
     for n in range(8):
         trial = study.ask()
-        sampled = sample_qigmn_params(trial, 2, 1, {})
+        sampled = merge_draw(exp._hyperparams, sample_qigmn_params(trial, 2, 1, {}))  # as the launcher merges
         kwargs = exp._hyperparams.copy()
         kwargs.update(sampled)
         model = QIGMN(env=exp.create_envs(1, no_log=True), seed=n, **kwargs)
         assert model.igmn_kwargs == CONFIG[env_id]["igmn_kwargs"]
         assert model.gamma == pytest.approx(1.0 - trial.params["one_minus_gamma"])
-        for key in set(sampled) - {"gamma", "learning_rate"}:
+        # The draw's prior scale and freeze window land in the config's objects, which keep the rest.
+        assert model.prior.scale == trial.params["prior_scale"]
+        assert model.prior.features == (None if "features" not in CONFIG[env_id]["prior"] else (4,))
+        assert model.episode_control.freeze_window == trial.params["freeze_window"]
+        assert model.episode_control.freeze_threshold == CONFIG[env_id]["episode_control"]["freeze_threshold"]
+        for key in set(sampled) - {"gamma", "learning_rate", "prior", "episode_control"}:
             assert getattr(model, key) == sampled[key], key
         if n == 0:
             model.learn(300)
@@ -193,24 +234,23 @@ def test_sampled_trials_keep_the_config_and_build_a_model(env_id: str, tmp_path:
     assert convert_qigmn_params({"one_minus_gamma": 0.02})["gamma"] == pytest.approx(0.98)
 
 
-def test_a_planner_config_refuses_the_sampled_q_learning_levers(tmp_path: Path) -> None:
-    """MountainCar-v0's config plans (``planner_kwargs``); the sampler draws the Q-learning search space,
-    whose ``prior_scale`` the planner refuses, so ``-optimize`` stops at the first trial with an error
-    that names the key and the cause (decision: a clear stop rather than trials that silently ignore it)."""
+def test_planner_sampled_trials_build_a_model(tmp_path: Path) -> None:
+    """The planner's own search space, laid over its MountainCar-v0 entry, builds a model that learns."""
     import optuna
     from rl_zoo3.exp_manager import ExperimentManager
 
     register()
     exp = ExperimentManager(
-        Namespace(), "qigmn", "MountainCar-v0", str(tmp_path), eval_freq=-1, seed=0, verbose=0,
-        config=str(DEFAULT_CONFIG), optimize_hyperparameters=True,
+        Namespace(), "igmn_planner", "MountainCar-v0", str(tmp_path), eval_freq=-1, seed=0, verbose=0,
+        config=str(DEFAULT_CONFIGS["igmn_planner"]), optimize_hyperparameters=True,
     )  # fmt: skip
     exp.setup_experiment()
-    assert "planner_kwargs" in exp._hyperparams
     trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
-    kwargs = {**exp._hyperparams, **sample_qigmn_params(trial, 3, 1, {})}
-    with pytest.raises(ValueError, match="prior_scale=.*planner_kwargs replaces.*-optimize"):
-        QIGMN(env=exp.create_envs(1, no_log=True), **kwargs)
+    sampled = merge_draw(exp._hyperparams, sample_igmn_planner_params(trial, 3, 1, {}))
+    model = IGMNPlanner(env=exp.create_envs(1, no_log=True), **{**exp._hyperparams, **sampled})
+    assert model.planner_kwargs["cells"] == trial.params["cells"]
+    assert model.planner_kwargs["grid_size"] == CONFIGS["igmn_planner"]["MountainCar-v0"]["grid_size"]
+    model.learn(200)
 
 
 def test_console_script_is_declared() -> None:
@@ -274,13 +314,14 @@ def test_target_table_marks_each_target_from_the_runs() -> None:
         "ppo": _runs("ppo", "CartPole-v1", [150] * 10),  # 150 / 5.5 = 27x
     }
     row = _target_lines({"CartPole-v1": met})[-1]
+    assert row.startswith("| CartPole-v1 | qigmn | ")
     assert row.count(": met") == 4 and "not met" not in row and "ppo: 27.3x" in row
     short = {
         "qigmn": _runs("qigmn", "Acrobot-v1", [2, 3, 4, 5, 5, 6, 7, 8, None, None]),  # censored median
         "ppo": _runs("ppo", "Acrobot-v1", [300] * 10),
     }
     row = _target_lines({"Acrobot-v1": short})[-1]
-    assert row.startswith("| Acrobot-v1 | >5.5 (target <= 10): not met | 8/10 (target >= 9): not met")  # not rounded
+    assert row.startswith("| Acrobot-v1 | qigmn | >5.5 (target <= 10): not met | 8/10 (target >= 9): not met")
     assert "ppo: <54.5x" in row  # median 5.5 (two runs censored at 301)
     assert row.endswith("| - |")  # no steps/s target off CartPole-v1
     assert _target_lines({"Acrobot-v1": {"ppo": short["ppo"]}}) == []  # no Q-IGMN row: no table

@@ -1,0 +1,432 @@
+"""EpisodeControl (freeze, thaw, restart) and RandomPrior, on their own: no env, no algorithm."""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sb3_qigmn.episode_control import (
+    EpisodeControl,
+    EpisodeEvent,
+    RandomPrior,
+    as_episode_control,
+    as_prior,
+)
+
+
+def _kinds(events: list[EpisodeEvent]) -> list[str]:
+    return [event.kind for event in events]
+
+
+def _one_at_a_time(control: EpisodeControl, returns: list[float]) -> list[list[str]]:
+    """The event kinds of each episode, reported one call each."""
+    return [_kinds(control.end_episodes([r])) for r in returns]
+
+
+# ---------------------------------------------------------------------------
+# Freeze
+# ---------------------------------------------------------------------------
+def test_defaults() -> None:
+    control = EpisodeControl(475)
+    assert control.freeze_threshold == 475.0 and isinstance(control.freeze_threshold, float)
+    assert control.freeze_window == 100 and control._returns.maxlen == 100
+    assert control.unfreeze_threshold is None and control.unfreeze_margin is None
+    assert control.restart_episodes is None and control.restart_learns_episode is True
+    assert not control.frozen and control.n_restarts == 0 and control._unfrozen_in_a_row == 0
+    assert control._spell == [] and len(control._returns) == 0
+    assert control.end_episodes([]) == []  # nothing ended: nothing decided, nothing changed
+    assert len(control._returns) == 0 and control._unfrozen_in_a_row == 0
+
+
+def test_freeze_on_the_mean_of_the_window() -> None:
+    control = EpisodeControl(450.0, freeze_window=3)
+    # Fewer than freeze_window episodes: no mean yet, whatever the returns.
+    assert _one_at_a_time(control, [1000.0, 1000.0]) == [[], []]
+    assert not control.frozen
+    control = EpisodeControl(450.0, freeze_window=3)
+    returns = [500.0, 300.0, 400.0, 500.0, 450.0]
+    kinds = _one_at_a_time(control, returns)
+    means = [np.mean(returns[max(0, i - 2) : i + 1]) if i >= 2 else None for i in range(len(returns))]
+    # By hand: 400 (not >= 450), 400, then (400 + 500 + 450) / 3 = 450 (>= 450: frozen, the bar is inclusive).
+    assert means[2:] == [400.0, 400.0, 450.0]
+    assert kinds == [[], [], [], [], ["frozen"]]
+    assert control.frozen and list(control._returns) == [400.0, 500.0, 450.0]
+
+
+def test_freeze_event_says_why() -> None:
+    control = EpisodeControl(450.0, freeze_window=3)
+    events = control.end_episodes([500.0, 500.0, 400.0])
+    assert events == [EpisodeEvent("frozen", f"mean return {np.mean([500.0, 500.0, 400.0]):.1f} of the last 3")]
+    assert events[0].reason == "mean return 466.7 of the last 3"
+    with pytest.raises(AttributeError):
+        events[0].kind = "restart"  # type: ignore[misc]  # an event is immutable
+
+
+def test_a_freeze_is_final_without_a_thaw_rule() -> None:
+    control = EpisodeControl(450.0, freeze_window=3)
+    control.end_episodes([500.0, 500.0, 500.0])
+    assert control.frozen
+    assert _one_at_a_time(control, [-1e6] * 10) == [[]] * 10
+    assert control.frozen and control._spell == []  # no margin: the spell is not even recorded
+
+
+# ---------------------------------------------------------------------------
+# Thaw
+# ---------------------------------------------------------------------------
+def test_thaw_by_unfreeze_threshold() -> None:
+    control = EpisodeControl(450.0, freeze_window=3, unfreeze_threshold=300.0)
+    returns = [500.0, 500.0, 500.0, 400.0, 100.0, 300.0, 200.0, 500.0, 500.0, 500.0]
+    kinds = _one_at_a_time(control, returns)
+    # Window means after each episode, by hand: -, -, 500 (frozen), 466.7, 333.3, 266.7 (< 300: thawed),
+    # 200, 333.3, 400, 500 (frozen again).
+    assert kinds == [[], [], ["frozen"], [], [], ["unfrozen"], [], [], [], ["frozen"]]
+    assert control.frozen
+
+
+def test_thaw_by_unfreeze_threshold_is_strict() -> None:
+    control = EpisodeControl(450.0, freeze_window=2, unfreeze_threshold=300.0)
+    control.end_episodes([450.0, 450.0])
+    assert control.frozen
+    assert _kinds(control.end_episodes([150.0])) == []  # mean (450 + 150) / 2 = 300: not below 300
+    assert control.frozen
+    events = control.end_episodes([149.0])  # mean 149.5
+    assert events == [EpisodeEvent("unfrozen", "mean return 149.5 of the last 2")] and not control.frozen
+
+
+def test_thaw_by_unfreeze_margin_against_the_rising_bar() -> None:
+    """After n episodes played frozen, thaw when their mean < freeze_threshold - margin / sqrt(n)."""
+    threshold, margin = -100.0, 30.0
+    control = EpisodeControl(threshold, freeze_window=1, unfreeze_margin=margin)
+    assert _kinds(control.end_episodes([-60.0])) == ["frozen"]
+    assert control._spell == []  # the episode that froze the model is not in the spell
+    spell = [-130.0, -100.0, -100.0, -130.0, -100.0, -100.0, -100.0, -100.0, -130.0, -101.0, -120.0]
+    thawed_at = None
+    for n, r in enumerate(spell, start=1):
+        events = control.end_episodes([r])
+        played = spell[:n]
+        mean = sum(played) / n
+        bar = threshold - margin / math.sqrt(n)  # by hand: -130, -121.2, -117.3, -115, ..., -109.05
+        if mean < bar:
+            thawed_at = n
+            assert events == [EpisodeEvent("unfrozen", f"mean return {mean:.1f} of the {n} played frozen")]
+            assert not control.frozen and control._spell == []
+            break
+        assert events == [] and control.frozen and control._spell == played
+    # n = 1: -130 against -130; n = 4: -115 against -115; n = 9: -110 against -110: each held at the bar.
+    # n = 10: -109.1 against -109.49, held; n = 11: -110.09 against -109.05, thawed.
+    assert thawed_at == 11
+    control.end_episodes([-200.0])  # unfrozen: not a spell episode
+    assert control._spell == [] and not control.frozen
+    control.end_episodes([-90.0])  # frozen again: a new, empty spell
+    assert control.frozen and control._spell == []
+    assert _kinds(control.end_episodes([-131.0])) == ["unfrozen"]  # n = 1: -131 < -130
+
+
+def test_unfreeze_margin_zero_thaws_below_the_freeze_threshold() -> None:
+    control = EpisodeControl(10.0, freeze_window=1, unfreeze_margin=0.0)
+    control.end_episodes([10.0])
+    assert _kinds(control.end_episodes([10.0])) == [] and control.frozen  # mean 10, not below 10
+    assert _kinds(control.end_episodes([9.0])) == ["unfrozen"]  # mean 9.5 < 10
+
+
+def test_either_thaw_rule_thaws() -> None:
+    # The threshold rule on the window, the margin rule on the spell: each alone is enough.
+    by_threshold = EpisodeControl(100.0, freeze_window=1, unfreeze_threshold=50.0, unfreeze_margin=1000.0)
+    by_threshold.end_episodes([100.0])
+    assert _kinds(by_threshold.end_episodes([49.0])) == ["unfrozen"]  # the margin's bar is -900
+    assert by_threshold._spell == []
+    by_margin = EpisodeControl(100.0, freeze_window=1, unfreeze_threshold=-1000.0, unfreeze_margin=10.0)
+    by_margin.end_episodes([100.0])
+    assert _kinds(by_margin.end_episodes([89.0])) == ["unfrozen"]  # 89 < 100 - 10, and not < -1000
+    assert by_margin._spell == []
+
+
+# ---------------------------------------------------------------------------
+# Restart
+# ---------------------------------------------------------------------------
+def test_restart_after_restart_episodes_unfrozen_episodes() -> None:
+    control = EpisodeControl(450.0, freeze_window=3, restart_episodes=4)
+    assert _one_at_a_time(control, [10.0] * 3) == [[], [], []]
+    assert control._unfrozen_in_a_row == 3 and control.n_restarts == 0
+    events = control.end_episodes([10.0])
+    assert events == [EpisodeEvent("restart", "4 episodes in a row unfrozen")]
+    assert control.n_restarts == 1 and control._unfrozen_in_a_row == 0
+    assert len(control._returns) == 0  # the new model is judged on its own returns
+    assert _one_at_a_time(control, [10.0] * 4) == [[], [], [], ["restart"]]
+    assert control.n_restarts == 2
+
+
+def test_restart_message_of_one_episode() -> None:
+    control = EpisodeControl(450.0, freeze_window=1, restart_episodes=1)
+    assert control.end_episodes([10.0]) == [EpisodeEvent("restart", "1 episode in a row unfrozen")]
+
+
+def test_a_frozen_episode_resets_the_restart_count() -> None:
+    control = EpisodeControl(450.0, freeze_window=3, unfreeze_threshold=300.0, restart_episodes=5)
+    _one_at_a_time(control, [400.0, 500.0])  # 2 unfrozen
+    assert control._unfrozen_in_a_row == 2
+    assert _one_at_a_time(control, [500.0]) == [["frozen"]]  # mean 466.7: frozen, and that episode counts as frozen
+    assert control._unfrozen_in_a_row == 0
+    _one_at_a_time(control, [500.0, 500.0, 500.0])
+    assert control._unfrozen_in_a_row == 0 and control.frozen
+    assert _one_at_a_time(control, [10.0, 10.0]) == [[], ["unfrozen"]]  # means 336.7 (held), 173.3 (thawed)
+    assert control._unfrozen_in_a_row == 1  # the thawing episode counts as unfrozen
+    # 8 unfrozen episodes in all by the end, but only 5 in a row: the restart comes with the last one.
+    assert _one_at_a_time(control, [10.0, 10.0, 10.0, 10.0]) == [[], [], [], ["restart"]]
+    assert control.n_restarts == 1
+
+
+def test_no_restart_while_frozen_and_one_after_the_thaw() -> None:
+    control = EpisodeControl(450.0, freeze_window=2, unfreeze_threshold=300.0, restart_episodes=2)
+    control.end_episodes([500.0])
+    assert _kinds(control.end_episodes([500.0])) == ["frozen"]
+    assert _one_at_a_time(control, [400.0] * 5) == [[]] * 5  # frozen: no count, however long
+    assert control.n_restarts == 0 and control._unfrozen_in_a_row == 0
+    # (400 + 0) / 2 = 200: thawed, the 1st unfrozen episode; then the 2nd: a restart, the window emptied.
+    assert _one_at_a_time(control, [0.0, 0.0]) == [["unfrozen"], ["restart"]]
+    assert not control.frozen and len(control._returns) == 0 and control.n_restarts == 1
+
+
+# ---------------------------------------------------------------------------
+# Several episodes ending in one call (several envs)
+# ---------------------------------------------------------------------------
+def test_several_episodes_in_one_call_are_judged_once_on_all_of_them() -> None:
+    # One at a time, 20 freezes (window 1); in one call the rule sees the window after both: 10.
+    one_by_one = EpisodeControl(15.0, freeze_window=1)
+    assert _one_at_a_time(one_by_one, [20.0, 10.0]) == [["frozen"], []]
+    together = EpisodeControl(15.0, freeze_window=1)
+    assert together.end_episodes([20.0, 10.0]) == [] and not together.frozen
+    assert list(together._returns) == [10.0]
+    window_2 = EpisodeControl(15.0, freeze_window=2)
+    assert _kinds(window_2.end_episodes([20.0, 10.0])) == ["frozen"]  # the mean of both: 15
+    # A thaw likewise: judged once, after all of them.
+    thaw = EpisodeControl(15.0, freeze_window=1, unfreeze_threshold=5.0)
+    thaw.end_episodes([20.0])
+    assert thaw.end_episodes([0.0, 20.0]) == [] and thaw.frozen
+
+
+def test_several_episodes_in_one_call_each_count_towards_a_restart() -> None:
+    control = EpisodeControl(1e4, freeze_window=1, restart_episodes=2)
+    events = control.end_episodes([1.0, 1.0, 1.0, 1.0, 1.0])
+    assert events == [EpisodeEvent("restart", "2 episodes in a row unfrozen")] * 2
+    assert control.n_restarts == 2 and control._unfrozen_in_a_row == 1
+    every = EpisodeControl(1e4, freeze_window=1, restart_episodes=1)
+    assert _kinds(every.end_episodes([1.0, 2.0, 3.0])) == ["restart"] * 3 and every.n_restarts == 3
+
+
+def test_a_freeze_in_a_call_counts_all_its_episodes_as_frozen() -> None:
+    # The rules are judged first, then each episode counts: a call that freezes restarts nothing.
+    control = EpisodeControl(15.0, freeze_window=1, restart_episodes=1)
+    assert _kinds(control.end_episodes([10.0, 20.0])) == ["frozen"]
+    assert control.n_restarts == 0 and control._unfrozen_in_a_row == 0
+    # A call that thaws counts all of its episodes as unfrozen, and its events come in order.
+    thawing = EpisodeControl(15.0, freeze_window=1, unfreeze_threshold=5.0, restart_episodes=2)
+    thawing.end_episodes([20.0])
+    assert _kinds(thawing.end_episodes([20.0, 0.0])) == ["unfrozen", "restart"]
+    assert thawing.n_restarts == 1
+
+
+def test_the_spell_takes_every_episode_of_a_frozen_call() -> None:
+    # One at a time, -140 thaws at once (n = 1: -140 < -130).
+    one_by_one = EpisodeControl(-100.0, freeze_window=1, unfreeze_margin=30.0)
+    one_by_one.end_episodes([-50.0])
+    assert _kinds(one_by_one.end_episodes([-140.0])) == ["unfrozen"]
+    # In one call the spell holds both: mean -120 against -100 - 30 / sqrt(2) = -121.2, held.
+    control = EpisodeControl(-100.0, freeze_window=1, unfreeze_margin=30.0)
+    control.end_episodes([-50.0])
+    assert control.end_episodes([-140.0, -100.0]) == []
+    assert control.frozen and control._spell == [-140.0, -100.0]
+    # A third: mean -120 against -100 - 30 / sqrt(3) = -117.3, thawed.
+    assert _kinds(control.end_episodes([-120.0])) == ["unfrozen"]
+    assert not control.frozen and control._spell == []
+
+
+# ---------------------------------------------------------------------------
+# Validation
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"freeze_threshold": float("nan")}, "freeze_threshold=nan"),
+        ({"freeze_threshold": float("inf")}, "freeze_threshold=inf"),
+        ({"freeze_threshold": "high"}, "freeze_threshold='high'"),
+        ({"freeze_threshold": None}, "freeze_threshold=None"),
+        ({"freeze_threshold": True}, "freeze_threshold=True"),
+        ({"freeze_window": 0}, "freeze_window=0"),
+        ({"freeze_window": -3}, "freeze_window=-3"),
+        ({"freeze_window": 2.5}, "freeze_window=2.5"),
+        ({"freeze_window": 3.0}, "freeze_window=3.0"),
+        ({"freeze_window": True}, "freeze_window=True"),
+        ({"unfreeze_threshold": 450.0}, "unfreeze_threshold=450.0"),  # not below the freeze threshold
+        ({"unfreeze_threshold": 500.0}, "unfreeze_threshold=500.0"),
+        ({"unfreeze_threshold": float("nan")}, "unfreeze_threshold=nan"),
+        ({"unfreeze_threshold": float("-inf")}, "unfreeze_threshold=-inf"),
+        ({"unfreeze_threshold": "low"}, "unfreeze_threshold='low'"),
+        ({"unfreeze_margin": -1.0}, "unfreeze_margin=-1.0"),
+        ({"unfreeze_margin": float("inf")}, "unfreeze_margin=inf"),
+        ({"unfreeze_margin": float("nan")}, "unfreeze_margin=nan"),
+        ({"unfreeze_margin": "wide"}, "unfreeze_margin='wide'"),
+        ({"restart_episodes": 0}, "restart_episodes=0"),
+        ({"restart_episodes": 2.5}, "restart_episodes=2.5"),
+        ({"restart_episodes": True}, "restart_episodes=True"),
+        ({"restart_learns_episode": "no"}, "restart_learns_episode='no'"),
+        ({"restart_learns_episode": 0}, "restart_learns_episode=0"),
+        ({"restart_learns_episode": None}, "restart_learns_episode=None"),
+    ],
+)
+def test_bad_arguments_name_themselves(kwargs: dict[str, Any], name: str) -> None:
+    arguments = {"freeze_threshold": 450.0, **kwargs}
+    with pytest.raises(ValueError, match=f"^invalid EpisodeControl argument {re.escape(name)}$"):
+        EpisodeControl(**arguments)
+
+
+def test_good_arguments_are_accepted() -> None:
+    control = EpisodeControl(
+        np.float32(-100.0),
+        freeze_window=5,
+        unfreeze_threshold=-300,
+        unfreeze_margin=0,
+        restart_episodes=np.int32(1),
+        restart_learns_episode=np.bool_(False),
+    )
+    assert control.freeze_threshold == -100.0 and type(control.freeze_threshold) is float
+    assert control._returns.maxlen == 5
+    assert _kinds(control.end_episodes([-500.0])) == ["restart"]  # a numpy restart_episodes counts as well
+
+
+def test_a_numpy_integer_freeze_window_is_accepted() -> None:
+    control = EpisodeControl(450.0, freeze_window=np.int64(3))
+    assert control._returns.maxlen == 3
+    assert _kinds(control.end_episodes([500.0, 500.0, 500.0])) == ["frozen"]
+
+
+# ---------------------------------------------------------------------------
+# RandomPrior
+# ---------------------------------------------------------------------------
+def test_prior_draws_from_numpys_global_generator() -> None:
+    np.random.seed(0)
+    w = RandomPrior(2.5).draw(3, 6)
+    np.random.seed(0)
+    np.testing.assert_array_equal(w, np.random.standard_normal((3, 6)) * 2.5)
+    assert w.shape == (3, 6) and np.all(w != 0)
+    assert not np.array_equal(RandomPrior(2.5).draw(3, 6), RandomPrior(2.5).draw(3, 6))  # a new draw each time
+
+
+@pytest.mark.parametrize("features", [[1, 4], (4, 1), [5], [0, 1, 2, 3, 4, 5]])
+def test_prior_features_zero_the_unread_columns_and_keep_the_full_draws(features: Any) -> None:
+    np.random.seed(7)
+    full = RandomPrior(3.0).draw(2, 6)
+    np.random.seed(7)
+    part = RandomPrior(3.0, features=features).draw(2, 6)
+    read = sorted(features)
+    unread = [j for j in range(6) if j not in read]
+    np.testing.assert_array_equal(part[:, read], full[:, read])
+    np.testing.assert_array_equal(part[:, unread], 0.0)
+    assert np.all(part[:, read] != 0)
+
+
+def test_prior_keeps_its_arguments() -> None:
+    prior = RandomPrior(np.float64(10), features=[4, np.int64(5)])
+    assert prior.scale == 10.0 and type(prior.scale) is float
+    assert prior.features == (4, 5) and isinstance(prior.features, tuple)
+    assert RandomPrior(1.0).features is None
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"scale": 0.0}, r"scale=0.0: a finite number > 0"),
+        ({"scale": -1.0}, r"scale=-1.0"),
+        ({"scale": float("nan")}, r"scale=nan"),
+        ({"scale": float("inf")}, r"scale=inf"),
+        ({"scale": "big"}, r"scale='big'"),
+        ({"scale": True}, r"scale=True"),
+        ({"scale": None}, r"scale=None"),
+        ({"scale": 1.0, "features": []}, r"features=\[\]: distinct indices >= 0"),
+        ({"scale": 1.0, "features": [1, 1]}, r"features=\[1, 1\]"),
+        ({"scale": 1.0, "features": [-1]}, r"features=\[-1\]"),
+        ({"scale": 1.0, "features": [0.5]}, r"features=\[0.5\]"),
+        ({"scale": 1.0, "features": [1.0]}, r"features=\[1.0\]"),
+        ({"scale": 1.0, "features": [True]}, r"features=\[True\]"),
+        ({"scale": 1.0, "features": ["a"]}, r"features=\['a'\]"),
+    ],
+)
+def test_prior_bad_arguments_name_themselves(kwargs: dict[str, Any], match: str) -> None:
+    with pytest.raises(ValueError, match="^invalid RandomPrior argument " + match):
+        RandomPrior(**kwargs)
+
+
+def test_prior_features_past_the_state_are_refused() -> None:
+    prior = RandomPrior(1.0, features=[2, 4])
+    prior.check_state_dim(5)  # index 4 is the last of 5 dims
+    with pytest.raises(
+        ValueError,
+        match=r"^invalid RandomPrior argument features=\[2, 4\]: the observation has 4 dims \(indices 0 to 3\)$",
+    ):
+        prior.check_state_dim(4)
+    RandomPrior(1.0).check_state_dim(1)  # no features: every state is fine
+
+
+# ---------------------------------------------------------------------------
+# as_episode_control, as_prior
+# ---------------------------------------------------------------------------
+def test_as_episode_control_takes_a_dict_an_object_or_none() -> None:
+    assert as_episode_control(None) is None
+    control = EpisodeControl(1.0)
+    assert as_episode_control(control) is control
+    built = as_episode_control({"freeze_threshold": 475.0, "freeze_window": 1, "restart_episodes": 1})
+    assert isinstance(built, EpisodeControl)
+    assert built.freeze_threshold == 475.0 and built.freeze_window == 1 and built.restart_episodes == 1
+    with pytest.raises(ValueError, match="invalid EpisodeControl argument freeze_window=0"):
+        as_episode_control({"freeze_threshold": 475.0, "freeze_window": 0})  # the argument's own error
+
+
+def test_as_prior_takes_a_dict_an_object_or_none() -> None:
+    assert as_prior(None) is None
+    prior = RandomPrior(1.0)
+    assert as_prior(prior) is prior
+    built = as_prior({"scale": 30.0, "features": [4]})
+    assert isinstance(built, RandomPrior) and built.scale == 30.0 and built.features == (4,)
+    with pytest.raises(ValueError, match="invalid RandomPrior argument scale=-1"):
+        as_prior({"scale": -1})
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        ({"freeze_threshold": 1.0, "window": 3}, r"^invalid QIGMN episode_control=\{'freeze_threshold': 1.0, 'window'"),
+        ({"freeze_window": 3}, r"^invalid QIGMN episode_control=\{'freeze_window': 3\}: .*'freeze_threshold'"),
+        ({}, r"^invalid QIGMN episode_control=\{\}: .*'freeze_threshold'"),
+    ],
+)
+def test_as_episode_control_refuses_a_dict_of_unknown_or_missing_keys(value: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        as_episode_control(value)
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        ({"scale": 1.0, "feature": [0]}, r"^invalid QIGMN prior=\{'scale': 1.0, 'feature': \[0\]\}: .*'feature'"),
+        ({"features": [0]}, r"^invalid QIGMN prior=\{'features': \[0\]\}: .*'scale'"),
+    ],
+)
+def test_as_prior_refuses_a_dict_of_unknown_or_missing_keys(value: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        as_prior(value)
+
+
+@pytest.mark.parametrize("value", [475.0, "freeze", [475.0], (475.0,), True, RandomPrior(1.0)])
+def test_as_episode_control_refuses_other_types(value: Any) -> None:
+    with pytest.raises(TypeError, match="^QIGMN episode_control must be a dict of EpisodeControl arguments or an? "):
+        as_episode_control(value)
+
+
+@pytest.mark.parametrize("value", [10.0, "big", [10.0], False, EpisodeControl(1.0)])
+def test_as_prior_refuses_other_types(value: Any) -> None:
+    with pytest.raises(TypeError, match="^QIGMN prior must be a dict of RandomPrior arguments or a RandomPrior, got"):
+        as_prior(value)
