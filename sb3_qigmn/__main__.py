@@ -182,15 +182,23 @@ def main(argv: Sequence[str] | None = None) -> None:
     env = make_vec_env(args.env, n_envs=1, seed=args.seed + 10_000)
     mean, std = evaluate_policy(model, env, n_eval_episodes=args.eval_episodes, deterministic=True)
     print(f"\n{_DISPLAY_NAMES[algo]} on {args.env} (seed {args.seed}), model saved in {run}")
-    print(
-        f"  training: {len(returns)} episodes, {model.num_timesteps} steps, {model.n_components_} Gaussian components"
-    )
+    print(f"  training: {len(returns)} episodes, {model.num_timesteps} steps, {_components(model)}")
     if threshold is not None:
         solved = episodes_before_solve(returns, threshold)
         status = f"{solved}" if solved is not None else f"not solved within {len(returns)} episodes"
         print(f"  episodes before solve (Gym's 100-episode window >= {threshold:g}): {status}")
     print(f"  mean training return of the last 100 episodes: {np.mean(returns[-100:]):.1f}")
     print(f"  greedy evaluation over {args.eval_episodes} episodes: {mean:.1f} +/- {std:.1f}")
+
+
+def _components(model: object) -> str:
+    """The model's Gaussian components, and why there are none when that is so."""
+    n = int(getattr(model, "n_components_", 0))
+    if n:
+        return f"{n} Gaussian component{'s' if n != 1 else ''}"
+    # A QIGMN whose episode control drops the episodes of restarted models (the Acrobot-v1 entry) acts on
+    # its prior alone: the model that held was never given a transition to learn.
+    return "0 Gaussian components (the model acts on its prior alone: it was frozen before it learned a transition)"
 
 
 if __name__ == "__main__":

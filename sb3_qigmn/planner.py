@@ -14,7 +14,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, Schedule
+from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_qigmn.buffers import StackContents
 from sb3_qigmn.common import StackAlgorithm
@@ -34,15 +34,7 @@ class PlannerPolicy(ArrayQPolicy):
     policy's state (``planner.*`` in its ``state_dict``), so the policy saves, loads and acts on its own.
     """
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        lr_schedule: Schedule | None = None,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
-        self.planner: GridPlanner | None = None
+    planner: GridPlanner | None = None  # attached by set_planner (or load_state_dict)
 
     def set_planner(self, planner: GridPlanner) -> None:
         """Attach the planner (its state dim and actions must match the spaces)."""

@@ -222,16 +222,8 @@ class IGMNPolicy(ArrayQPolicy):
     then the policy's state (``igmn.*`` and ``prior_weights`` in its ``state_dict``).
     """
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        lr_schedule: Schedule | None = None,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
-        self.igmn: IGMN | None = None
-        self.prior_weights: np.ndarray | None = None
+    igmn: IGMN | None = None  # attached by set_estimator (or load_state_dict)
+    prior_weights: np.ndarray | None = None
 
     def set_estimator(self, igmn: IGMN, prior_weights: np.ndarray | None = None) -> None:
         """Attach the joint [state, Q] estimator (dim = state_dim + n_actions).

@@ -347,9 +347,8 @@ def test_planner_seeded_runs_are_identical() -> None:
     assert not np.array_equal(other.planner.visits_, runs[0][0])
 
 
-def test_planner_transitions_reach_the_planner_with_terminal_states() -> None:
-    """Each transition is learned once, with the terminal observation (not the reset one) when it ended."""
-    model = IGMNPlanner(MC, grid_size=11, seed=0)
+def _spy_on_the_planner(model: IGMNPlanner) -> list[tuple]:
+    """The transitions the planner learns, as (state, action, reward, next_state, terminated), in order."""
     seen: list[tuple] = []
     original = model.planner.learn
 
@@ -358,6 +357,13 @@ def test_planner_transitions_reach_the_planner_with_terminal_states() -> None:
         original(state, action, reward, next_state, terminated)
 
     model.planner.learn = spy  # type: ignore[method-assign]
+    return seen
+
+
+def test_planner_transitions_reach_the_planner_with_terminal_states() -> None:
+    """Each transition is learned once, with the terminal observation (not the reset one) when it ended."""
+    model = IGMNPlanner(MC, grid_size=11, seed=0)
+    seen = _spy_on_the_planner(model)
     model.learn(250)  # 200-step episodes: one time-limit truncation
     assert len(seen) == 250
     # A truncated step is not a termination, and its next state continues the trajectory (a step away).
@@ -394,14 +400,7 @@ def test_planner_terminal_transitions_reach_the_planner_as_terminations() -> Non
     # Random actions (a walk reaches the goal in ~75 steps on average), so that several episodes end.
     env = DummyVecEnv([_GoalEnv])
     model = IGMNPlanner(env, grid_size=11, exploration_initial_eps=1.0, exploration_final_eps=1.0, seed=0)
-    seen: list[tuple] = []
-    original = model.planner.learn
-
-    def spy(state, action, reward, next_state, terminated):  # type: ignore[no-untyped-def]
-        seen.append((np.array(state), action, reward, np.array(next_state), terminated))
-        original(state, action, reward, next_state, terminated)
-
-    model.planner.learn = spy  # type: ignore[method-assign]
+    seen = _spy_on_the_planner(model)
     model.learn(400)
     assert len(seen) == 400
     ends = [i for i, (*_, t) in enumerate(seen) if t]
