@@ -83,7 +83,7 @@ class StackAlgorithm(OffPolicyAlgorithm):
         )
         if self.env is not None:
             try:
-                check_spaces(self.observation_space, self.action_space)
+                check_spaces(self.observation_space, self.action_space, type(self).__name__)
             except TypeError:
                 self.env.close()
                 raise

@@ -1521,6 +1521,13 @@ class IGMN:
                 raise ValueError(f"IGMN state {name} holds NaN or inf")
         if arrays["sp_"].ndim != 1 or np.any(arrays["sp_"] <= 0.0):
             raise ValueError("IGMN state sp_ must be positive posterior sums")
+        precisions = arrays["precisions_"]
+        if k and not np.array_equal(precisions, np.swapaxes(precisions, 1, 2)):
+            raise ValueError("IGMN state precisions_ must be symmetric")
+        try:
+            np.linalg.cholesky(precisions)  # once per load: O(K D^3) is fine here
+        except np.linalg.LinAlgError:
+            raise ValueError("IGMN state precisions_ must be positive definite") from None
         for name, value in arrays.items():
             setattr(model, name, value)
         for name in _COUNTERS:

@@ -69,7 +69,7 @@ def unflatten_state(flat: Mapping[str, Any]) -> dict[str, Any]:
     return _listify(root)
 
 
-def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
+def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, algorithm: str = "QIGMN") -> None:
     """Raise a TypeError naming the space when Q-IGMN cannot handle it.
 
     Q-IGMN models the joint vector [state, Q_1..Q_|A|]: the state must be a
@@ -81,21 +81,21 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) ->
             spaces.MultiDiscrete: "flatten the action combinations into one Discrete space with an ActionWrapper",
             spaces.MultiBinary: "map the binary vectors to one gymnasium.spaces.Discrete with an ActionWrapper",
         }.get(type(action_space), "use a gymnasium.spaces.Discrete action space")
-        raise TypeError(f"QIGMN supports only Discrete action spaces, got action space {action_space}: {hint}")
+        raise TypeError(f"{algorithm} supports only Discrete action spaces, got action space {action_space}: {hint}")
     if isinstance(observation_space, spaces.Dict):
         raise TypeError(
-            f"QIGMN does not support Dict observation spaces, got observation space {observation_space}: "
+            f"{algorithm} does not support Dict observation spaces, got observation space {observation_space}: "
             "wrap the env with gymnasium.wrappers.FlattenObservation"
         )
     if not isinstance(observation_space, spaces.Box):
         raise TypeError(
-            f"QIGMN supports only Box observation spaces, got observation space {observation_space}: "
+            f"{algorithm} supports only Box observation spaces, got observation space {observation_space}: "
             "wrap the env with gymnasium.wrappers.FlattenObservation (Discrete observations become one-hot)"
         )
     if is_image_space(observation_space, check_channels=False) or len(observation_space.shape) > 2:
         raise TypeError(
-            f"QIGMN does not support image observations, got observation space {observation_space}: an IGMN update "
-            "costs O(dim^2), so reduce images to a small feature vector first (e.g. a pretrained encoder, or "
+            f"{algorithm} does not support image observations, got observation space {observation_space}: "
+            "an IGMN update costs O(dim^2), so reduce images to a small feature vector first (e.g. a pretrained encoder, or "
             "gymnasium.wrappers.ResizeObservation + GrayscaleObservation + FlattenObservation to a few dozen dims)"
         )
 
@@ -121,7 +121,7 @@ class ArrayQPolicy(BasePolicy):
         lr_schedule: Schedule | None = None,
         **kwargs: Any,
     ) -> None:
-        check_spaces(observation_space, action_space)
+        check_spaces(observation_space, action_space, type(self).__name__)
         super().__init__(observation_space, action_space, **kwargs)
         self.state_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
