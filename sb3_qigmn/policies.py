@@ -95,8 +95,8 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, al
     if is_image_space(observation_space, check_channels=False) or len(observation_space.shape) > 2:
         raise TypeError(
             f"{algorithm} does not support image observations, got observation space {observation_space}: "
-            "an IGMN update costs O(dim^2), so reduce images to a small feature vector first (e.g. a pretrained encoder, or "
-            "gymnasium.wrappers.ResizeObservation + GrayscaleObservation + FlattenObservation to a few dozen dims)"
+            "an IGMN update costs O(dim^2), so reduce images to a small feature vector first (a pretrained encoder, "
+            "or gymnasium.wrappers.ResizeObservation + GrayscaleObservation + FlattenObservation to a few dozen dims)"
         )
 
 
