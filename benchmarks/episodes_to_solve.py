@@ -109,8 +109,14 @@ def run_one(
     stop_when_solved: bool,
     qigmn_config: str,
     hyperparams: dict[str, Any] | None = None,
+    threshold: float | None = None,
+    config_entry: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Train one (algo, env, seed) through rl_zoo3's ExperimentManager and record its episodes."""
+    """Train one (algo, env, seed) through rl_zoo3's ExperimentManager and record its episodes.
+
+    :param threshold: the solve threshold (default: Gym's for ``env_id``)
+    :param config_entry: the zoo config entry to use instead of the algorithm's own for ``env_id``
+    """
     import torch as th
     from rl_zoo3.exp_manager import ExperimentManager
 
@@ -119,10 +125,16 @@ def run_one(
 
     th.set_num_threads(1)
     register()
-    threshold = SOLVE_THRESHOLDS[env_id]
+    threshold = SOLVE_THRESHOLDS[env_id] if threshold is None else threshold
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
-        config = _config_file(algo, env_id, workdir, Path(qigmn_config))
+        if config_entry is None:
+            config = _config_file(algo, env_id, workdir, Path(qigmn_config))
+        else:
+            import yaml
+
+            config = workdir / f"{algo}.yml"
+            config.write_text(yaml.safe_dump({env_id: config_entry}))
         exp = ExperimentManager(
             Namespace(),
             algo,
