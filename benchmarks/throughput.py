@@ -1,85 +1,110 @@
-"""Training throughput on CartPole-v1: QIGMN (defaults) beside SB3's DQN and PPO defaults, one core.
+"""Training throughput, as ratios to SB3's own off-policy loop with random actions, in one process.
 
-Each algorithm is built with its library defaults (``QIGMN("CartPole-v1")``,
-``DQN("MlpPolicy", "CartPole-v1")``, ``PPO("MlpPolicy", "CartPole-v1")``) and
-trained for the same number of env steps in this process; the script prints
-env steps per second of ``learn()`` and the ratio to QIGMN, then evaluates the
-QIGMN model greedily over 20 episodes.  A fourth row trains QIGMN with the tuned
-CartPole-v1 entry of ``zoo_configs/qigmn.yml`` (what the zoo launcher runs).
+The reference row is DQN with ``learning_starts`` beyond the run: SB3's ``collect_rollouts`` with random
+actions and no training, i.e. what any SB3 off-policy algorithm costs before its own work. Every other
+figure is printed as its rate over the reference's, measured in the same process with one torch/BLAS
+thread (the machine is shared: read the ratios, not the rates). Rows:
 
-Two more rows bound what any training can reach inside SB3's off-policy loop: QIGMN
-frozen after its first 3 episodes (it only acts, with the handful of components
-those episodes made), and DQN with ``learning_starts`` beyond the run (it only acts).
+- QIGMN with its constructor defaults, and with the CartPole-v1 zoo entry, over their first ``--steps``;
+- QIGMN acting only (frozen after 3 episodes);
+- ``IGMN.learn`` on its own at D=6 and D=64 with one component (calls/s over the reference's steps/s);
+- DQN and PPO with their library defaults, for scale.
 
-    python benchmarks/throughput.py            # 20,000 steps each
-    python benchmarks/throughput.py --steps 5000
+With ``--zoo-run`` the zoo entry trains its whole ``n_timesteps`` beside a reference of the same length.
+
+    python benchmarks/throughput.py                 # 30,000 steps each
+    python benchmarks/throughput.py --zoo-run       # plus the whole zoo run (150,000 steps)
 """
 
 from __future__ import annotations
 
-import argparse
-import time
-from typing import Any
+import os
 
-import torch as th
-import yaml
-from stable_baselines3 import DQN, PPO
-from stable_baselines3.common.evaluation import evaluate_policy
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from sb3_qigmn import QIGMN
-from sb3_qigmn.zoo import DEFAULT_CONFIG
+import argparse  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch as th  # noqa: E402
+import yaml  # noqa: E402
+from stable_baselines3 import DQN, PPO  # noqa: E402
+
+from sb3_qigmn import IGMN, QIGMN  # noqa: E402
+from sb3_qigmn.zoo import DEFAULT_CONFIG  # noqa: E402
 
 
-def _zoo_kwargs(env_id: str) -> dict[str, Any]:
+def zoo_kwargs(env_id: str) -> dict[str, Any]:
     """QIGMN keyword arguments of the packaged zoo config entry (without the zoo-only keys)."""
     entry = yaml.safe_load(DEFAULT_CONFIG.read_text())[env_id]
     return {k: v for k, v in entry.items() if k not in ("n_timesteps", "policy", "n_envs", "env_kwargs")}
 
 
+def steps_per_second(make: Callable[[], Any], steps: int) -> float:
+    """Env steps/s of ``make().learn(steps)``."""
+    model = make()
+    start = time.perf_counter()
+    model.learn(steps)
+    return model.num_timesteps / (time.perf_counter() - start)
+
+
+def learn_calls_per_second(dim: int, n: int = 5000, seed: int = 0) -> float:
+    """``IGMN.learn`` calls/s on a stream around one component (every update a full rank-one step)."""
+    rng = np.random.default_rng(seed)
+    model = IGMN(dim, 5.0, beta=1e-3, max_components=1)
+    stream = rng.normal(size=(n, dim))
+    model.learn(stream[0])
+    start = time.perf_counter()
+    for x in stream[1:]:
+        model.learn(x)
+    return (n - 1) / (time.perf_counter() - start)
+
+
+def reference(steps: int, seed: int) -> float:
+    """SB3's off-policy loop with random actions (DQN before its ``learning_starts``)."""
+    return steps_per_second(
+        lambda: DQN("MlpPolicy", "CartPole-v1", seed=seed, device="cpu", learning_starts=10**9), steps
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=20_000)
+    parser.add_argument("--steps", type=int, default=30_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--zoo-run", action="store_true", help="also the zoo entry's whole n_timesteps")
     args = parser.parse_args()
     th.set_num_threads(1)
-
-    rates: dict[str, float] = {}
-    models = {}
-    for name, make in [
-        ("QIGMN", lambda: QIGMN("CartPole-v1", seed=args.seed)),
-        ("DQN", lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
-        ("PPO", lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu")),
-        ("QIGMN (zoo config)", lambda: QIGMN("CartPole-v1", seed=args.seed, **_zoo_kwargs("CartPole-v1"))),
-        # freeze_threshold below any return: frozen once 3 episodes are in, then acting only
-        (
-            "QIGMN acting only",
-            lambda: QIGMN(
-                "CartPole-v1", seed=args.seed, episode_control={"freeze_threshold": -1.0, "freeze_window": 3}
-            ),
-        ),
-        (
-            "DQN acting only",
-            lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu", learning_starts=10**9),
-        ),
-    ]:
-        model = make()
-        start = time.perf_counter()
-        model.learn(args.steps)
-        rates[name] = model.num_timesteps / (time.perf_counter() - start)
-        models[name] = model
-        print(f"{name:>18}: {rates[name]:8,.0f} env steps/s  ({model.num_timesteps} steps)", flush=True)
-    for name in ("DQN", "PPO"):
+    ref = reference(args.steps, args.seed)
+    print(f"{'SB3 off-policy loop, random actions (reference)':<52} {ref:9,.0f} steps/s   1.00x", flush=True)
+    rows: list[tuple[str, Callable[[], float]]] = [
+        ("QIGMN, constructor defaults", lambda: steps_per_second(
+            lambda: QIGMN("CartPole-v1", seed=args.seed), args.steps)),
+        ("QIGMN, CartPole-v1 zoo entry", lambda: steps_per_second(
+            lambda: QIGMN("CartPole-v1", seed=args.seed, **zoo_kwargs("CartPole-v1")), args.steps)),
+        ("QIGMN acting only (frozen after 3 episodes)", lambda: steps_per_second(
+            lambda: QIGMN("CartPole-v1", seed=args.seed,
+                          episode_control={"freeze_threshold": -1.0, "freeze_window": 3}), args.steps)),
+        ("IGMN.learn alone, D=6, K=1 (calls/s)", lambda: learn_calls_per_second(6)),
+        ("IGMN.learn alone, D=64, K=1 (calls/s)", lambda: learn_calls_per_second(64)),
+        ("DQN, library defaults", lambda: steps_per_second(
+            lambda: DQN("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu"), args.steps)),
+        ("PPO, library defaults", lambda: steps_per_second(
+            lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu"), args.steps)),
+    ]  # fmt: skip
+    for name, measure in rows:
+        rate = measure()
         print(
-            f"QIGMN / {name}: {rates['QIGMN'] / rates[name]:.2f}x, zoo-config QIGMN / {name}: "
-            f"{rates['QIGMN (zoo config)'] / rates[name]:.2f}x"
+            f"{name:<52} {rate:9,.0f} {'steps/s' if 'calls' not in name else 'calls/s'} {rate / ref:6.2f}x", flush=True
         )
-    print(f"acting only, QIGMN / DQN: {rates['QIGMN acting only'] / rates['DQN acting only']:.2f}x")
-    qigmn = models["QIGMN"]
-    mean, std = evaluate_policy(qigmn, qigmn.get_env(), n_eval_episodes=20, deterministic=True)
-    print(
-        f'QIGMN("CartPole-v1", seed={args.seed}).learn({args.steps}): greedy evaluation over 20 episodes '
-        f"{mean:.1f} +/- {std:.1f}, {qigmn.igmn.n_components_} components"
-    )
+    if args.zoo_run:
+        budget = int(yaml.safe_load(DEFAULT_CONFIG.read_text())["CartPole-v1"]["n_timesteps"])
+        zoo = steps_per_second(lambda: QIGMN("CartPole-v1", seed=args.seed, **zoo_kwargs("CartPole-v1")), budget)
+        ref_long = reference(budget, args.seed)
+        print(f"{'whole zoo run (' + format(budget, ',') + ' steps), reference':<52} {ref_long:9,.0f} steps/s   1.00x")
+        print(f"{'whole zoo run, QIGMN CartPole-v1 zoo entry':<52} {zoo:9,.0f} steps/s {zoo / ref_long:6.2f}x")
 
 
 if __name__ == "__main__":

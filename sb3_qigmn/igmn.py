@@ -57,7 +57,10 @@ the largest).  The certificate: for the unit-diagonal scaling
 ``R = D^-1/2 Lam D^-1/2`` (trace ``dim``), ``lambda_min(R) >= det(R) / dim^(dim-1)``;
 positive definiteness is invariant to that scaling and safe in float64 when
 ``lambda_min(R)`` is far above ``dim * eps``, so components with the bound
-above 1e-10 skip the check (the well-conditioned common case).
+above 1e-10 skip the check (the well-conditioned common case). The bound shrinks like
+``dim^-dim``, so above 16 dims it no longer passes and the check (an O(D^3)
+eigendecomposition) would run on every update; there the guard runs every ``dim``
+updates instead, which costs O(D^2) per update on average, like the update itself.
 
 Variance floor
 --------------
@@ -130,6 +133,10 @@ _MIN_POSTERIOR = 1e-16
 # Lower bound on lambda_min of the unit-diagonal precision above which no Cholesky check is needed
 # (five orders of magnitude above dim * eps for any dim this estimator is used at).
 _LOG_PD_CERTIFICATE = float(np.log(1e-10))
+# Above this dimension the certificate's bound (det R / D^(D-1)) is too loose to pass, so every update
+# would pay an O(D^3) eigendecomposition: there the guard runs every ``dim`` updates instead (amortized
+# O(D^2) per update, the cost of the update itself); at this size and below it runs on every update.
+_GUARD_EVERY_UPDATE_UP_TO = 16
 # The ufunc reductions behind ndarray.sum / max / min / any without their Python wrappers (the same
 # reduction, bit for bit): these run on every learn and recall call, on arrays of a few dozen entries,
 # where the wrapper costs more than the arithmetic.
@@ -641,13 +648,15 @@ def _conditional(
     """
     mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
     diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
-    d2 = np.maximum(_SUM(np.matmul(diff, prec_i) * diff, 2), 0.0)  # (K, n)
     x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
     if len(sp) == 1:
+        # One component: its posterior is 1 whatever the distance, so the mean is its x_t (exactly: 1 * x).
         post = np.ones((1, len(x_in)))
+        mean = x_t[0]
     else:
+        d2 = np.maximum(_SUM(np.matmul(diff, prec_i) * diff, 2), 0.0)  # (K, n)
         post = np.exp(_log_posteriors(d2.T, log_det_i[None], mu_i.shape[1], sp[None])).T  # (K, n)
-    mean = _SUM(post[:, :, None] * x_t, 0)
+        mean = _SUM(post[:, :, None] * x_t, 0)
     if not return_cov:
         return mean, None
     second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
@@ -894,6 +903,7 @@ class IGMN:
         self._prec_ini = np.diag(1.0 / self._sigma2)
         self._log_det_ini = float(np.sum(np.log(self._sigma2)))
         self._checked_rates = (self.beta, self.alpha)  # validated just above; learn re-checks on change
+        self._guard_period = 1 if dim <= _GUARD_EVERY_UPDATE_UP_TO else dim  # see _GUARD_EVERY_UPDATE_UP_TO
         # Read-only constants of the fully observed row (the hot path of learn).
         self._no_missing = np.zeros(dim, dtype=bool)
         self._no_missing.flags.writeable = False
@@ -1271,7 +1281,7 @@ class IGMN:
         else:
             finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
             all_finite = bool(finite.all())
-        if all_finite:
+        if all_finite and self.n_updates_ % self._guard_period == 0:
             bound = _log_pd_bound(diag, log_det)
             # One reduction for the common case; min() is NaN (so the test fails) if any bound is NaN.
             if not _MIN(bound) >= _LOG_PD_CERTIFICATE:
