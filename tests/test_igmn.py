@@ -563,6 +563,23 @@ def test_learn_repairs_a_component_that_rounding_broke() -> None:
     assert np.all(np.isfinite(m.recall(np.zeros((3, 2)))))
 
 
+def test_above_16_dims_the_guard_repairs_within_dim_updates() -> None:
+    """At D=20 the guard runs every 20 updates (amortized O(D^2)): a broken component is repaired by then."""
+    dim = 20
+    rng = np.random.default_rng(0)
+    m = IGMN(dim, 1.0, beta=1e-6, max_components=1)
+    m.partial_fit(rng.normal(size=(50, dim)))
+    eig = np.r_[-1e-13, np.ones(dim - 1)]
+    Q = np.linalg.qr(rng.normal(size=(dim, dim)))[0]
+    m.precisions_ = (Q @ np.diag(eig) @ Q.T)[None]
+    m.log_det_covariances_ = np.array([-np.log(1e-13)])
+    for _ in range(dim):
+        m.learn(0.01 * rng.normal(size=dim))
+    assert m.n_repaired_ >= 1
+    _assert_spd(m.precisions_)
+    assert m._guard_period == dim and IGMN(16, 1.0)._guard_period == 1
+
+
 @given(
     log_eig=st.lists(st.floats(-35.0, 35.0), min_size=2, max_size=12),
     seed=st.integers(0, 2**31 - 1),
