@@ -12,7 +12,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
-from stable_baselines3.common.utils import is_vectorized_observation
+from stable_baselines3.common.utils import is_vectorized_box_observation
 
 from sb3_qigmn.igmn import IGMN, all_finite
 
@@ -203,7 +203,8 @@ class ArrayQPolicy(BasePolicy):
         if isinstance(observation, dict):
             raise TypeError(f"{type(self).__name__} takes array observations, not dicts (see FlattenObservation)")
         obs = np.asarray(observation)
-        vectorized = is_vectorized_observation(obs, self.observation_space)
+        # The space is a Box (check_spaces): SB3's Box test directly, without its per-call dispatch table.
+        vectorized = is_vectorized_box_observation(obs, self.observation_space)  # type: ignore[arg-type]
         actions = self.q_values(obs.reshape(-1, self.state_dim)).argmax(axis=1)
         return (actions if vectorized else actions.squeeze(axis=0)), state
 
