@@ -196,9 +196,9 @@ def _components(model: object) -> str:
     n = int(getattr(model, "n_components_", 0))
     if n:
         return f"{n} Gaussian component{'s' if n != 1 else ''}"
-    # A QIGMN whose episode control drops the episodes of restarted models (the Acrobot-v1 entry) acts on
-    # its prior alone: the model that held was never given a transition to learn.
-    return "0 Gaussian components (the model acts on its prior alone: it was frozen before it learned a transition)"
+    # With episode control a model can hold without learning anything: the Acrobot-v1 entry drops the
+    # episodes of restarted models, and a restart builds a new, empty model. It then acts on its prior.
+    return "0 Gaussian components (this model has learned no transition: it acts on its prior alone)"
 
 
 if __name__ == "__main__":

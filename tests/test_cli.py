@@ -232,7 +232,7 @@ def test_main_job_end_to_end(tmp_path: Path) -> None:
     assert "300/300" in out  # SB3's (rich) progress bar
     assert "Evaluating the greedy policy over 1 episodes" in out
     assert "Q-IGMN on CartPole-v1 (seed 0), model saved in logs/qigmn/CartPole-v1_1" in out
-    assert re.search(r"training: \d+ episodes, 300 steps, \d+ Gaussian components", out)
+    assert re.search(r"training: \d+ episodes, 300 steps, \d+ Gaussian components?", out)
     assert "greedy evaluation over 1 episodes:" in out
 
 

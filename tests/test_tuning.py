@@ -60,8 +60,9 @@ def _worker(url: str, study: str, n_trials: int, log_dir: Path, index: int) -> s
 
 
 def _running_trial_of(study: optuna.Study, pid: int) -> optuna.trial.FrozenTrial | None:
+    """The RUNNING trial of worker ``pid`` once it has drawn its parameters (then it trains for seconds)."""
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        if str(trial.user_attrs.get("worker", "")).endswith(f":{pid}"):
+        if str(trial.user_attrs.get("worker", "")).endswith(f":{pid}") and trial.params:
             return trial
     return None
 
