@@ -121,6 +121,7 @@ from collections.abc import Sequence
 from functools import lru_cache
 from typing import Any, Literal
 
+import numba
 import numpy as np
 from scipy.stats import chi2
 
@@ -361,28 +362,52 @@ def _update_precisions_uniform(
     precisions, log_det : as :func:`_update_precisions`.
     clipped : ndarray of bool, shape (K,), or None when no component was clipped.
     """
-    keep = 1.0 - w
-    d2s = d2 / keep  # e^T Lam_s e
-    dim = precisions.shape[1]
-    kappa2 = w * keep * keep  # |a|^2 / |e|^2 = w (1 - w)^2
-    q = kappa2 * d2s
-    # Lam_a e = u / (1 + q), so r = b^T Lam_a b = w^2 d2s / (1 + q).
-    one_q = 1.0 + q
-    w2 = w * w
-    r = w2 * d2s / one_q
+    prec, new_log_det, clipped, any_clipped = _uniform_update_kernel(
+        precisions, log_det, lam_e, d2, np.asarray(w, dtype=np.float64), float(min_shrink)
+    )
+    return prec, new_log_det, (clipped if any_clipped else None)
+
+
+@numba.njit(cache=True)
+def _uniform_update_kernel(
+    precisions: np.ndarray, log_det: np.ndarray, lam_e: np.ndarray, d2: np.ndarray, w: np.ndarray, min_shrink: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The arithmetic of :func:`_update_precisions_uniform`, compiled (numba, no fastmath: IEEE, in the
+    operation order the numpy version had, so the results are the same bit for bit).
+
+    Returns the new precisions (K, D, D), log-determinants (K,), the PD rule's clipped mask (K,) and
+    whether it clipped any component.
+    """
+    n, dim = precisions.shape[0], precisions.shape[1]
+    prec = np.empty((n, dim, dim))
+    new_log_det = np.empty(n)
+    clipped = np.zeros(n, dtype=np.bool_)
+    any_clipped = False
     r_max = 1.0 - min_shrink
-    clipped = None  # nothing to count unless the scalar test below fires
-    if _MAX(r) > r_max:  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
-        clipped = r > r_max
-        w2 = w2 * np.where(clipped, r_max / np.where(clipped, r, 1.0), 1.0)
-        r = np.minimum(r, r_max)
-    coef = -kappa2 / one_q + w2 / (one_q**2 * (1.0 - r))
-    log_factor = np.log1p(q) + np.log1p(-r)
-    # Outer product first, then the scalar: keeps the matrix exactly symmetric.  (This operation order
-    # is kept as it is: the committed benchmark records were produced with it, bit for bit.)
-    u = lam_e / keep[:, None]
-    prec = precisions / keep[:, None, None] + coef[:, None, None] * (u[:, :, None] * u[:, None, :])
-    return prec, log_det + dim * np.log(keep) + log_factor, clipped
+    for k in range(n):
+        keep = 1.0 - w[k]
+        d2s = d2[k] / keep  # e^T Lam_s e
+        kappa2 = w[k] * keep * keep  # |a|^2 / |e|^2 = w (1 - w)^2
+        q = kappa2 * d2s
+        # Lam_a e = u / (1 + q), so r = b^T Lam_a b = w^2 d2s / (1 + q).
+        one_q = 1.0 + q
+        w2 = w[k] * w[k]
+        r = w2 * d2s / one_q
+        if r > r_max:  # the PD rule: scale |b|^2 so that 1 - r = min_shrink
+            clipped[k] = True
+            any_clipped = True
+            w2 = w2 * (r_max / r)
+            r = r_max
+        coef = -kappa2 / one_q + w2 / (one_q**2 * (1.0 - r))
+        log_factor = np.log1p(q) + np.log1p(-r)
+        # Lam_new = Lam / keep + coef u u^T with u = Lam e / keep: the outer product first, then the
+        # scalar, which keeps the matrix exactly symmetric.
+        for i in range(dim):
+            u_i = lam_e[k, i] / keep
+            for j in range(dim):
+                prec[k, i, j] = precisions[k, i, j] / keep + coef * (u_i * (lam_e[k, j] / keep))
+        new_log_det[k] = log_det[k] + dim * np.log(keep) + log_factor
+    return prec, new_log_det, clipped, any_clipped
 
 
 def _update_precisions(
