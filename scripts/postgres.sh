@@ -6,6 +6,7 @@
 #
 #   bash scripts/postgres.sh start     # prints postgresql+psycopg://postgres@127.0.0.1:55432/qigmn
 #   bash scripts/postgres.sh stop
+#   bash scripts/postgres.sh status    # exit 0 when a server answers on the port
 #
 # PGPORT and PGDATA_DIR override the port (55432) and the cluster folder (/tmp/sb3-qigmn-pg).
 set -euo pipefail
@@ -73,6 +74,13 @@ start() {
     echo "$URL"
 }
 
+status() {
+    # Exit 0 when a server answers on the port (used by .ci/run: it stops only a server it started).
+    local bin
+    bin=$(pg_bin) || exit 1
+    "$bin/pg_isready" -q -h 127.0.0.1 -p "$PORT"
+}
+
 stop() {
     local bin
     bin=$(pg_bin) || exit 0
@@ -85,5 +93,6 @@ stop() {
 case "${1:-start}" in
     start) start ;;
     stop) stop ;;
-    *) log "usage: $0 [start|stop]"; exit 2 ;;
+    status) status ;;
+    *) log "usage: $0 [start|stop|status]"; exit 2 ;;
 esac
