@@ -189,9 +189,8 @@ def run_task(algo: str, env_id: str, seed: int) -> dict[str, Any]:
     register()
     ZOO_ALGOS["qigmn_off"] = NoLearningQIGMN
     task = BY_ID[env_id]
-    zoo_algo = algo
     record = run_one(
-        zoo_algo, env_id, seed, EPISODES, False, "", threshold=task.threshold, config_entry=config_entry(algo, task)
+        algo, env_id, seed, EPISODES, False, "", threshold=task.threshold, config_entry=config_entry(algo, task)
     )
     record["algo"] = algo
     return record

@@ -9,6 +9,7 @@ from typing import Any, ClassVar, TypeVar
 import gymnasium as gym
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -19,7 +20,19 @@ from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
 from sb3_qigmn.igmn import all_finite
 from sb3_qigmn.policies import ArrayQPolicy, check_spaces
 
-__all__ = ["StackAlgorithm"]
+__all__ = ["StackAlgorithm", "box_bounds"]
+
+# A bound at or beyond this magnitude is treated as "unbounded" (some envs use float32 max instead of inf).
+_UNBOUNDED = 1e30
+
+
+def box_bounds(space: spaces.Box) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The flattened ``low`` and ``high`` (float64) of a Box, and a mask of the dims bounded on both sides."""
+    low = space.low.astype(np.float64).reshape(-1)
+    high = space.high.astype(np.float64).reshape(-1)
+    bounded = np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED)
+    return low, high, bounded
+
 
 SelfStackAlgorithm = TypeVar("SelfStackAlgorithm", bound="StackAlgorithm")
 

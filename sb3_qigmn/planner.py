@@ -17,14 +17,11 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_qigmn.buffers import StackContents
-from sb3_qigmn.common import StackAlgorithm
+from sb3_qigmn.common import StackAlgorithm, box_bounds
 from sb3_qigmn.planning import GridPlanner
 from sb3_qigmn.policies import ArrayQPolicy
 
 __all__ = ["IGMNPlanner", "PlannerPolicy"]
-
-# A bound at or beyond this magnitude is treated as "unbounded" (some envs use float32 max instead of inf).
-_UNBOUNDED = 1e30
 
 
 class PlannerPolicy(ArrayQPolicy):
@@ -175,9 +172,7 @@ class IGMNPlanner(StackAlgorithm):
     def _build_planner(self) -> GridPlanner:
         """The GridPlanner over the observation box (ValueError, env closed, if the box is unbounded)."""
         assert isinstance(self.observation_space, spaces.Box)
-        low = self.observation_space.low.astype(np.float64).reshape(-1)
-        high = self.observation_space.high.astype(np.float64).reshape(-1)
-        bounded = np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED)
+        low, high, bounded = box_bounds(self.observation_space)
         if not bounded.all():
             if self.env is not None:
                 self.env.close()

@@ -18,15 +18,13 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_qigmn.buffers import ReplayOrder, StackContents
-from sb3_qigmn.common import StackAlgorithm
+from sb3_qigmn.common import StackAlgorithm, box_bounds
 from sb3_qigmn.episode_control import EpisodeControl, RandomPrior, as_episode_control, as_prior
 from sb3_qigmn.igmn import IGMN
 from sb3_qigmn.policies import IGMNPolicy
 
 __all__ = ["QIGMN"]
 
-# A bound at or beyond this magnitude is treated as "unbounded" (some envs use float32 max instead of inf).
-_UNBOUNDED = 1e30
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
 _IGMN_KWARGS_SET_BY_QIGMN = {
     "dim": "the observation and action spaces fix it",
@@ -241,9 +239,7 @@ class QIGMN(StackAlgorithm):
             if ranges.shape != (state_dim,) or not np.all(np.isfinite(ranges) & (ranges > 0)):
                 raise ValueError(f"obs_range must be {state_dim} positive finite numbers, got {self.obs_range!r}")
             return ranges
-        low = self.observation_space.low.astype(np.float64).reshape(-1)
-        high = self.observation_space.high.astype(np.float64).reshape(-1)
-        bounded = np.isfinite(low) & np.isfinite(high) & (np.abs(low) < _UNBOUNDED) & (np.abs(high) < _UNBOUNDED)
+        low, high, bounded = box_bounds(self.observation_space)
         return np.where(bounded & (high > low), high - low, self.unbounded_range)
 
     def _build_estimator(self) -> IGMN:
