@@ -125,12 +125,35 @@ TASKS: tuple[Task, ...] = (
         None, 1000, kwargs={"gravity": -5.0},
     ),
 )  # fmt: skip
+# Tuning variants: for choosing the defaults (with tuning seeds, 2051+), never reported in the suite.
+TUNING_TASKS: tuple[Task, ...] = (
+    Task(
+        "sb3_qigmn_tune/CartPoleShortPole-v1", "CartPole-v1", 475.0, "pole 0.3 long, 0.05 heavy; no threshold",
+        _cartpole(length=0.3, masspole=0.05), 500, publishes_threshold=False,
+    ),
+    Task(
+        "sb3_qigmn_tune/CartPoleStrongPush-v1", "CartPole-v1", 475.0, "push force 15",
+        _cartpole(force_mag=15.0), 500,
+    ),
+    Task(
+        "sb3_qigmn_tune/AcrobotLightArm-v1", "Acrobot-v1", -100.0, "second link 0.8 heavy; no threshold",
+        _physics("Acrobot-v1", LINK_MASS_2=0.8), 500, publishes_threshold=False,
+    ),
+    Task(
+        "sb3_qigmn_tune/LunarLanderWind-v3", "LunarLander-v3", 200.0, "wind (power 5)",
+        None, 1000, kwargs={"enable_wind": True, "wind_power": 5.0},
+    ),
+)  # fmt: skip
 BY_ID = {t.env_id: t for t in TASKS}
+TUNING_BY_ID = {t.env_id: t for t in TUNING_TASKS}
 
 
 def register_tasks() -> None:
-    """Register the variants with gymnasium (idempotent; each process that makes them must call it)."""
-    for task in TASKS:
+    """Register the variants and the tuning variants with gymnasium.
+
+    Idempotent; each process that makes them must call it.
+    """
+    for task in (*TASKS, *TUNING_TASKS):
         if task.env_id in gym.registry or task.env_id == task.base:
             continue
         if task.make is None:  # a gymnasium task with other make kwargs

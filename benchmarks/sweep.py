@@ -38,14 +38,17 @@ def _model_class(spec: str) -> type:
     return get_class_by_name(spec)
 
 
-def run(job: tuple[str, dict[str, Any], int, int, str]) -> dict[str, Any]:
-    env_id, kwargs, seed, max_episodes, model_class = job
+def run(job: tuple[str, dict[str, Any], int, int, str, bool]) -> dict[str, Any]:
+    env_id, kwargs, seed, max_episodes, model_class, full = job
     import torch
+    from generality import BY_ID, TUNING_BY_ID, register_tasks
 
     from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, episodes_before_solve
 
     torch.set_num_threads(1)
-    threshold = SOLVE_THRESHOLDS[env_id]
+    register_tasks()  # the suite's variants and the tuning variants, by their ids
+    task = BY_ID.get(env_id) or TUNING_BY_ID.get(env_id)
+    threshold = task.threshold if task is not None else SOLVE_THRESHOLDS[env_id]
     kwargs = dict(kwargs)
     steps = int(kwargs.pop("n_timesteps", 200_000))
     if isinstance(kwargs.get("learning_rate"), str):
@@ -57,7 +60,7 @@ def run(job: tuple[str, dict[str, Any], int, int, str]) -> dict[str, Any]:
             raise ValueError(f"unknown learning_rate schedule {kwargs['learning_rate']!r}; only 'lin_<value>'")
         kwargs["learning_rate"] = linear_schedule(float(initial))
     model = _model_class(model_class)(env_id, seed=seed, **kwargs)
-    recorder = EpisodeRecorder(max_episodes, threshold, 100, stop_when_solved=True)
+    recorder = EpisodeRecorder(max_episodes, threshold, 100, stop_when_solved=not full)
     start = time.perf_counter()
     model.learn(steps, callback=recorder)
     returns = recorder.log.returns
@@ -82,11 +85,12 @@ def main() -> None:
         default="sb3_qigmn.QIGMN",
         help="module.ClassName of the algorithm: sb3_qigmn.QIGMN, sb3_qigmn.IGMNPlanner or a subclass of one",
     )
+    parser.add_argument("--full", action="store_true", help="train every episode (do not stop at the solve)")
     args = parser.parse_args()
     configs = [json.loads(c) for c in args.configs]
     _model_class(args.model_class)  # a bad spec fails here, before any worker starts
     seeds = parse_seeds(args.seeds)
-    jobs = [(args.env, c, s, args.max_episodes, args.model_class) for c in configs for s in seeds]
+    jobs = [(args.env, c, s, args.max_episodes, args.model_class, args.full) for c in configs for s in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(run, jobs))
     for i, config in enumerate(configs):

@@ -28,6 +28,10 @@ class EpisodeEvent:
     reason: str
 
 
+# A tenth of the returns' span: measured on tuning seeds and variants (docs/research/tuning.md).
+DEFAULT_SPAN_TOLERANCE = 0.1
+
+
 def _is_count(value: object) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1
 
@@ -38,7 +42,10 @@ class EpisodeControl:
     All rules read the training returns (exploration included), so they see what the agent earns.
 
     :param freeze_threshold: the paper's trick: once the mean of the last ``freeze_window`` training returns
-        reaches it, exploration stops and the estimator is no longer updated.
+        reaches it, exploration stops and the estimator is no longer updated. None: a threshold read from
+        the returns themselves, for a task that publishes none: the best training return so far less
+        ``span_tolerance`` times the span (best - worst) of the training returns so far; no freeze while
+        that span is 0 (every episode alike says nothing about which model is better).
     :param freeze_window: number of training episodes in that mean.
     :param unfreeze_threshold: once frozen, learning (and exploration) resume when the mean of the last
         ``freeze_window`` training returns falls below it; below ``freeze_threshold``. None: a freeze is
@@ -47,6 +54,10 @@ class EpisodeControl:
         since the freeze falls below ``freeze_threshold - unfreeze_margin / sqrt(n)``: a few bad episodes
         do not thaw a policy that holds on average, a policy frozen on one lucky episode is caught in the
         end. The episode that froze the model is not in that mean. None: off.
+    :param span_tolerance: once frozen, learning also resumes when the mean of the returns played since the
+        freeze falls below ``threshold - span_tolerance * span``: the span of the returns seen makes the
+        rule scale-free (a CartPole return and a LunarLander return need no margin of their own). With
+        ``freeze_threshold=None`` it also sets the threshold (above); required then. None: off.
     :param restart_episodes: after this many training episodes in a row that end unfrozen, the algorithm
         discards its estimator and builds a new one (a frozen episode resets the count). None: never.
     :param restart_learns_episode: whether the new model learns the stacks under way (the episode that
@@ -55,10 +66,11 @@ class EpisodeControl:
 
     def __init__(
         self,
-        freeze_threshold: float,
+        freeze_threshold: float | None,
         freeze_window: int = 100,
         unfreeze_threshold: float | None = None,
         unfreeze_margin: float | None = None,
+        span_tolerance: float | None = None,
         restart_episodes: int | None = None,
         restart_learns_episode: bool = True,
     ) -> None:
@@ -66,6 +78,7 @@ class EpisodeControl:
         self.freeze_window = freeze_window
         self.unfreeze_threshold = unfreeze_threshold
         self.unfreeze_margin = unfreeze_margin
+        self.span_tolerance = span_tolerance
         self.restart_episodes = restart_episodes
         self.restart_learns_episode = restart_learns_episode
         self._check_parameters()
@@ -73,25 +86,50 @@ class EpisodeControl:
         self.n_restarts = 0
         self.freeze_window = int(freeze_window)  # a numpy integer from a YAML or a sampler: deque needs an int
         self._returns: deque[float] = deque(maxlen=self.freeze_window)  # the last freeze_window training returns
-        self._spell: list[float] = []  # returns played frozen since the last freeze (unfreeze_margin)
+        self._spell: list[float] = []  # returns played frozen since the last freeze (unfreeze_margin, span_tolerance)
+        self._best = -math.inf  # best and worst training return so far (span_tolerance, adaptive threshold)
+        self._worst = math.inf
         self._unfrozen_in_a_row = 0
 
     def _check_parameters(self) -> None:
         """ValueError naming the first bad argument."""
+        adaptive = self.freeze_threshold is None
         checks = {
-            "freeze_threshold": is_finite_real(self.freeze_threshold),
+            "freeze_threshold": adaptive or is_finite_real(self.freeze_threshold),
             "freeze_window": _is_count(self.freeze_window),
             # Below the freeze threshold, or the model would freeze and thaw on the same mean.
             "unfreeze_threshold": self.unfreeze_threshold is None
-            or (is_finite_real(self.unfreeze_threshold) and self.unfreeze_threshold < self.freeze_threshold),
+            or (
+                not adaptive
+                and is_finite_real(self.unfreeze_threshold)
+                and self.unfreeze_threshold < self.freeze_threshold  # type: ignore[operator]
+            ),
             "unfreeze_margin": self.unfreeze_margin is None
             or (is_finite_real(self.unfreeze_margin) and self.unfreeze_margin >= 0.0),
+            # Required by the adaptive threshold: without it a model frozen on its first return never thaws.
+            "span_tolerance": (self.span_tolerance is None and not adaptive)
+            or (is_finite_real(self.span_tolerance) and 0.0 <= self.span_tolerance <= 1.0),
             "restart_episodes": self.restart_episodes is None or _is_count(self.restart_episodes),
             "restart_learns_episode": isinstance(self.restart_learns_episode, (bool, np.bool_)),
         }
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"invalid EpisodeControl argument {name}={getattr(self, name)!r}")
+
+    @classmethod
+    def default(cls, reward_threshold: float | None) -> EpisodeControl:
+        """QIGMN's default: one-episode tries of each new model, kept while they hold (docs/design.md).
+
+        Freeze at the task's published ``reward_threshold`` after one episode, or, for a task that
+        publishes none, at the adaptive threshold; thaw when the returns played frozen fall a tenth of
+        the returns' span below it; a new model after every unfrozen episode. Nothing in it is per task.
+        """
+        return cls(
+            freeze_threshold=reward_threshold,
+            freeze_window=1,
+            span_tolerance=DEFAULT_SPAN_TOLERANCE,
+            restart_episodes=1,
+        )
 
     def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
         """Take the returns of the training episodes that just ended (in order) and say what follows.
@@ -104,7 +142,8 @@ class EpisodeControl:
             return []
         for r in returns:
             self._returns.append(float(r))
-            if self.frozen and self.unfreeze_margin is not None:
+            self._best, self._worst = max(self._best, float(r)), min(self._worst, float(r))
+            if self.frozen and (self.unfreeze_margin is not None or self.span_tolerance is not None):
                 self._spell.append(float(r))
         events = [event] if (event := self._judge()) is not None else []
         for _ in returns:
@@ -119,9 +158,10 @@ class EpisodeControl:
 
     def _judge(self) -> EpisodeEvent | None:
         """Freeze on the mean of the last ``freeze_window`` returns; thaw by either rule."""
+        threshold = self.threshold
         if not self.frozen:
             mean = self._mean_of_last()
-            if mean is not None and mean >= self.freeze_threshold:
+            if mean is not None and threshold is not None and mean >= threshold:
                 self.frozen = True
                 return EpisodeEvent("frozen", f"mean return {mean:.1f} of the last {self.freeze_window}")
             return None
@@ -133,13 +173,33 @@ class EpisodeControl:
         if reason is None and self.unfreeze_margin is not None and self._spell:
             n = len(self._spell)
             spell_mean = float(np.mean(self._spell))
-            if spell_mean < self.freeze_threshold - self.unfreeze_margin / math.sqrt(n):
+            if spell_mean < self.freeze_threshold - self.unfreeze_margin / math.sqrt(n):  # type: ignore[operator]
                 reason = f"mean return {spell_mean:.1f} of the {n} played frozen"
+        if reason is None and self.span_tolerance is not None and self._spell:
+            spell_mean = float(np.mean(self._spell))
+            floor = (threshold if threshold is not None else self._best) - self._span_allowance()
+            if spell_mean < floor:
+                reason = f"mean return {spell_mean:.1f} of the {len(self._spell)} played frozen, below {floor:.1f}"
         if reason is None:
             return None
         self.frozen = False  # the frozen policy stopped holding up: learn again
         self._spell = []
         return EpisodeEvent("unfrozen", reason)
+
+    @property
+    def threshold(self) -> float | None:
+        """The freeze threshold now: ``freeze_threshold``, or the adaptive one (None while the span is 0)."""
+        if self.freeze_threshold is not None:
+            return self.freeze_threshold
+        if not self._best > self._worst:
+            return None
+        return self._best - self._span_allowance()
+
+    def _span_allowance(self) -> float:
+        """``span_tolerance * (best - worst)`` of the training returns so far (0 before two differ)."""
+        if self.span_tolerance is None or not self._best > self._worst:
+            return 0.0
+        return self.span_tolerance * (self._best - self._worst)
 
     def _mean_of_last(self) -> float | None:
         """Mean of the last ``freeze_window`` training returns; None while fewer episodes have ended."""
@@ -210,8 +270,21 @@ def _from_dict(value: Any, cls: type, name: str) -> Any:
     raise TypeError(f"QIGMN {name} must be a dict of {cls.__name__} arguments or a {cls.__name__}, got {value!r}")
 
 
-def as_episode_control(value: EpisodeControl | dict[str, Any] | None) -> EpisodeControl | None:
-    """The :class:`EpisodeControl` of QIGMN's ``episode_control`` argument (a dict, an object or None)."""
+def as_episode_control(
+    value: EpisodeControl | dict[str, Any] | Literal["auto"] | None,
+) -> EpisodeControl | Literal["auto"] | None:
+    """The :class:`EpisodeControl` of QIGMN's ``episode_control`` argument (a dict, an object or None).
+
+    ``"auto"`` stays as it is: :meth:`EpisodeControl.default` needs the env's spec, which QIGMN reads
+    once it has the env.
+    """
+    if value == "auto":
+        return "auto"
+    if isinstance(value, str):  # a misspelt "auto" or a threshold as text: a type error naming the choices
+        raise TypeError(
+            f"QIGMN episode_control must be a dict of EpisodeControl arguments or an EpisodeControl, "
+            f"'auto' or None, got {value!r}"
+        )
     return _from_dict(value, EpisodeControl, "episode_control")
 
 

@@ -20,10 +20,13 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_qigmn.buffers import ReplayOrder, StackContents
 from sb3_qigmn.common import StackAlgorithm, box_bounds
 from sb3_qigmn.episode_control import EpisodeControl, RandomPrior, as_episode_control, as_prior
-from sb3_qigmn.igmn import IGMN
+from sb3_qigmn.igmn import IGMN, is_finite_real
 from sb3_qigmn.policies import IGMNPolicy
 
 __all__ = ["QIGMN"]
+
+# The default prior: each new model a random linear policy (docs/design.md, "The defaults").
+DEFAULT_PRIOR: dict[str, Any] = {"scale": 10.0}
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
 _IGMN_KWARGS_SET_BY_QIGMN = {
@@ -37,6 +40,11 @@ _IGMN_KWARGS_SET_BY_QIGMN = {
     "mean_ini": "use QIGMN(q_init=...)",
     "max_components": "use QIGMN(max_components=...)",
 }
+
+
+def _is_auto(value: object) -> bool:
+    """Whether a hyperparameter is the string "auto" (an array or tuple compared to it would be elementwise)."""
+    return isinstance(value, str) and value == "auto"
 
 
 def _check_igmn_kwargs(igmn_kwargs: dict[str, Any]) -> None:
@@ -81,7 +89,9 @@ class QIGMN(StackAlgorithm):
     :param obs_range: per-dim ranges to use instead of the observation space's ``high - low``.
     :param unbounded_range: range used for dims whose bounds are infinite (|bound| >= 1e30).
     :param q_init: initial Q-value of the empty model and of a new component's unobserved Q entries;
-        > 0 is optimistic.
+        > 0 is optimistic. ``"auto"``: 0 until a reward is seen, then each new model starts at the upper
+        bound of the returns the rewards seen so far allow, ``max(0, r_max) / (1 - gamma)`` (optimism
+        in the face of uncertainty, at the task's own scale).
     :param q_std_ini: initial std of a component along each Q dim.
     :param separate_q_rate: the Q dims learn at ``learning_rate`` (the paper's mountain-car variant);
         False: every dim at the IGMN rate p/sp.
@@ -92,13 +102,17 @@ class QIGMN(StackAlgorithm):
         linear in the state).
     :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
     :param q_clip: ``(low, high)`` bounds of the Q-learning targets, e.g. ``(r_min, r_max) / (1 - gamma)``:
-        guards against extrapolated Q-values feeding back into their own targets. None: no clipping.
+        guards against extrapolated Q-values feeding back into their own targets. ``"auto"``: the bounds
+        that the rewards seen so far allow, ``(min(0, r_min), max(0, r_max)) / (1 - gamma)`` (0 is in them:
+        an episode may end). None: no clipping.
     :param episode_control: an :class:`~sb3_qigmn.episode_control.EpisodeControl` or the dict of its
-        arguments: freeze learning at a return threshold (the paper's trick), thaw, restart. None: off.
+        arguments: freeze learning at a return threshold (the paper's trick), thaw, restart. ``"auto"``:
+        :meth:`EpisodeControl.default` at the env's ``spec.reward_threshold`` (an adaptive threshold when
+        the env publishes none). None: off (learn on every episode).
     :param prior: a :class:`~sb3_qigmn.episode_control.RandomPrior` or the dict of its arguments
         (``scale``, ``features``): each new model starts as a random linear policy. None: off.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``missing_covariance``, default here
-        ``"impute"``; ``min_shrink``, ``variance_floor``, ``v_min``/``sp_min``). Keys that QIGMN derives
+        ``"keep"``; ``min_shrink``, ``variance_floor``, ``v_min``/``sp_min``). Keys that QIGMN derives
         from its own arguments raise a ValueError.
     :param stats_window_size: window of the rollout/* logging means.
     :param tensorboard_log: the log location for tensorboard (if None, no logging).
@@ -120,22 +134,22 @@ class QIGMN(StackAlgorithm):
         buffer_size: int = 500,
         gamma: float = 0.99,
         exploration_fraction: float = 0.1,
-        exploration_initial_eps: float = 0.1,
+        exploration_initial_eps: float = 0.0,
         exploration_final_eps: float = 0.0,
         beta: float = 0.3,
-        delta: float = 0.05,
+        delta: float = 0.1,
         obs_range: Sequence[float] | None = None,
         unbounded_range: float = 2.0,
-        q_init: float = 0.0,
-        q_std_ini: float = 10.0,
-        separate_q_rate: bool = True,
+        q_init: float | Literal["auto"] = "auto",
+        q_std_ini: float = 30.0,
+        separate_q_rate: bool = False,
         novelty: Literal["all", "state"] = "state",
         posterior: Literal["all", "state"] = "state",
-        max_components: int | None = None,
-        replay_order: ReplayOrder = "lifo",
-        q_clip: Sequence[float] | None = None,
-        episode_control: EpisodeControl | dict[str, Any] | None = None,
-        prior: RandomPrior | dict[str, Any] | None = None,
+        max_components: int | None = 1,
+        replay_order: ReplayOrder = "random",
+        q_clip: Sequence[float] | Literal["auto"] | None = "auto",
+        episode_control: EpisodeControl | dict[str, Any] | Literal["auto"] | None = "auto",
+        prior: RandomPrior | dict[str, Any] | None = DEFAULT_PRIOR,
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -186,6 +200,8 @@ class QIGMN(StackAlgorithm):
         self.igmn_kwargs = dict(igmn_kwargs or {})
         # Per env: the stack under way holds the old model's steps and is dropped (restart_learns_episode).
         self._stale_stacks = np.zeros(0, dtype=bool)
+        # The range of the rewards learned from so far (q_init/q_clip "auto"); (inf, -inf) before any.
+        self._reward_range = (math.inf, -math.inf)
         self._last_td_error = float("nan")
         if _init_setup_model:
             self._setup_model()
@@ -199,14 +215,14 @@ class QIGMN(StackAlgorithm):
             "delta": params["delta"] > 0.0 and np.isfinite(params["delta"]),
             "unbounded_range": params["unbounded_range"] > 0.0 and np.isfinite(params["unbounded_range"]),
             "q_std_ini": params["q_std_ini"] > 0.0 and np.isfinite(params["q_std_ini"]),
-            "q_init": bool(np.isfinite(params["q_init"])),
+            "q_init": _is_auto(params["q_init"]) or (is_finite_real(params["q_init"])),
             "buffer_size": isinstance(params["buffer_size"], (int, np.integer)) and params["buffer_size"] >= 1,
             "novelty": params["novelty"] in ("all", "state"),
             "posterior": params["posterior"] in ("all", "state"),
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
         }
         q_clip = params["q_clip"]
-        if q_clip is not None:
+        if q_clip is not None and not _is_auto(q_clip):
             checks["q_clip"] = len(q_clip) == 2 and bool(np.all(np.isfinite(q_clip))) and q_clip[0] < q_clip[1]
         lr = params["learning_rate"]
         if not callable(lr):
@@ -219,12 +235,59 @@ class QIGMN(StackAlgorithm):
     # ------------------------------------------------------------------ setup
     def _setup_model(self) -> None:
         super()._setup_model()
+        self._resolve_episode_control()
         # A new model; load() then replaces it with the saved one (set_parameters: the policy's state).
         self.policy.set_estimator(self._build_estimator(), self._draw_prior())
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
         # A tuple here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
-        if self.q_clip is not None:
+        if self.q_clip is not None and not _is_auto(self.q_clip):
             self.q_clip = (float(self.q_clip[0]), float(self.q_clip[1]))
+
+    def _resolve_episode_control(self) -> None:
+        """``episode_control="auto"``: :meth:`EpisodeControl.default` at the env's published threshold.
+
+        The threshold is ``env.spec.reward_threshold`` of the first env (None when the env has no spec or
+        publishes none: the adaptive threshold). Only once: a loaded model keeps the control it saved.
+        """
+        if not _is_auto(self.episode_control) or self.env is None:
+            return
+        try:
+            spec = self.env.get_attr("spec", indices=[0])[0]
+        except AttributeError:  # a VecEnv whose envs have no spec attribute
+            spec = None
+        threshold = getattr(spec, "reward_threshold", None)
+        self.episode_control = EpisodeControl.default(None if threshold is None else float(threshold))
+
+    def _return_bounds(self) -> tuple[float, float] | None:
+        """Bounds of any discounted return with rewards in the range seen.
+
+        ``(min(0, r_lo), max(0, r_hi)) / (1 - gamma)``: the 0 is the value of a terminated episode.
+        None before any reward was seen.
+        """
+        low, high = self._reward_range
+        if low > high:
+            return None
+        horizon = 1.0 / (1.0 - self.gamma) if self.gamma < 1.0 else float(self.buffer_size)  # gamma 1: the stack
+        return min(0.0, low) * horizon, max(0.0, high) * horizon
+
+    def _initial_q(self) -> float:
+        """The Q-value a new model starts at: ``q_init``, or with "auto" the upper return bound (0 before any)."""
+        if not _is_auto(self.q_init):
+            return float(self.q_init)
+        bounds = self._return_bounds()
+        return 0.0 if bounds is None else bounds[1]
+
+    def _observe_rewards(self, rewards: np.ndarray) -> None:
+        """Widen the reward range by a stack's rewards; an empty "auto" model restarts at the new bound.
+
+        A model with no component has learned nothing, so building it again with the optimistic
+        ``q_init`` of the rewards seen (the first model, before its first pass) loses nothing.
+        """
+        low, high = self._reward_range
+        self._reward_range = (min(low, float(np.min(rewards))), max(high, float(np.max(rewards))))
+        if _is_auto(self.q_init) and self.igmn is not None and self.igmn.n_components_ == 0:
+            if self.igmn.mean_ini[-1] != self._initial_q():
+                self.policy.set_estimator(self._build_estimator(), self.prior_weights_)
 
     def _draw_prior(self) -> np.ndarray | None:
         """A new model's prior weights ``W`` (n_actions, state_dim), or None without a prior."""
@@ -255,10 +318,11 @@ class QIGMN(StackAlgorithm):
             posterior_dims=np.arange(state_dim) if self.posterior == "state" else None,
             alpha_dims=q_dims if self.separate_q_rate else None,
             alpha=float(self.lr_schedule(1.0)) if self.separate_q_rate else 0.1,
-            mean_ini=np.concatenate([np.zeros(state_dim), np.full(n_actions, self.q_init)]),
+            mean_ini=np.concatenate([np.zeros(state_dim), np.full(n_actions, self._initial_q())]),
             max_components=self.max_components,
-            # Online-EM imputation of the untaken actions' Q (docs/design.md); igmn_kwargs may override it.
-            **{"missing_covariance": "impute", **self.igmn_kwargs},
+            # "keep": the untaken actions' Q entries keep their statistics (docs/design.md); the default
+            # recipe measured it. igmn_kwargs may override it ("impute": the online-EM imputation).
+            **{"missing_covariance": "keep", **self.igmn_kwargs},
         )
 
     @property
@@ -337,6 +401,7 @@ class QIGMN(StackAlgorithm):
             states = self._vec_normalize_env.normalize_obs(states)
             next_states = self._vec_normalize_env.normalize_obs(next_states)
             rewards = self._vec_normalize_env.normalize_reward(rewards)
+        self._observe_rewards(rewards)  # the rewards as learned (normalized with VecNormalize)
         if self.separate_q_rate:
             self._set_q_rate()
         n = len(actions)
@@ -376,8 +441,9 @@ class QIGMN(StackAlgorithm):
         :param q_next: Q-values of the next state, shape (n_actions,), prior included
         """
         target = float(reward + discount * q_next.max())
-        if self.q_clip is not None:
-            target = min(max(target, self.q_clip[0]), self.q_clip[1])
+        bounds = self._return_bounds() if _is_auto(self.q_clip) else self.q_clip
+        if bounds is not None:
+            target = min(max(target, bounds[0]), bounds[1])
         if not math.isfinite(target):
             raise ValueError(f"non-finite Q-learning target {target} at step {self.num_timesteps}: Q diverged")
         return target

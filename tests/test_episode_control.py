@@ -146,6 +146,63 @@ def test_either_thaw_rule_thaws() -> None:
 
 
 # ---------------------------------------------------------------------------
+# The span rules: a thaw scaled by the returns' span, and the adaptive threshold
+# ---------------------------------------------------------------------------
+def test_span_thaw_below_the_threshold_less_a_share_of_the_span() -> None:
+    control = EpisodeControl(100.0, freeze_window=1, span_tolerance=0.1)
+    # Returns 0 then 100: frozen at 100 (span 100, so the thaw floor is 100 - 0.1 * 100 = 90).
+    assert _one_at_a_time(control, [0.0, 100.0]) == [[], ["frozen"]]
+    # Played frozen: 95 (mean 95 >= 90), 84 (mean 89.5 < 90): thawed on the second.
+    assert _one_at_a_time(control, [95.0, 84.0]) == [[], ["unfrozen"]]
+    assert not control.frozen and control._spell == []
+
+
+def test_span_thaw_floor_widens_with_the_span() -> None:
+    control = EpisodeControl(100.0, freeze_window=1, span_tolerance=0.1)
+    assert _one_at_a_time(control, [-200.0, 100.0]) == [[], ["frozen"]]
+    # Span 300: the floor is 100 - 30 = 70; a spell mean of 75 holds, one of (75 + 60) / 2 = 67.5 does not.
+    assert _one_at_a_time(control, [75.0]) == [[]]
+    assert _one_at_a_time(control, [60.0]) == [["unfrozen"]]
+
+
+def test_adaptive_threshold_by_hand() -> None:
+    control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    assert control.threshold is None
+    # Every return alike: no span, no threshold, no freeze; each unfrozen episode restarts.
+    assert _one_at_a_time(control, [-200.0, -200.0]) == [["restart"], ["restart"]]
+    assert control.threshold is None and not control.frozen
+    # -150 against best -150, worst -200: threshold -150 - 0.1 * 50 = -155; -150 >= -155: frozen.
+    assert _one_at_a_time(control, [-150.0]) == [["frozen"]]
+    assert math.isclose(control.threshold, -155.0)
+    # Frozen: the thaw floor is the threshold less a tenth of the span again, -155 - 5 = -160.
+    assert _one_at_a_time(control, [-158.0]) == [[]]
+    # -190: worst stays -200, spell mean (-158 - 190) / 2 = -174 < -160: thawed, and a restart.
+    assert _one_at_a_time(control, [-190.0]) == [["unfrozen", "restart"]]
+    # A new best raises the threshold: 0 gives span 200, threshold 0 - 20 = -20.
+    assert _one_at_a_time(control, [0.0]) == [["frozen"]]
+    assert math.isclose(control.threshold, -20.0)
+
+
+def test_adaptive_threshold_freezes_below_the_best() -> None:
+    control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    _one_at_a_time(control, [0.0, 100.0])  # the second return froze (threshold 90)
+    assert control.frozen
+    _one_at_a_time(control, [40.0])  # spell mean 40 < 90 - 10: thawed and restarted
+    assert not control.frozen
+    # 91 is not a new best but lies within a tenth of the span (threshold 90): a keeper.
+    assert _one_at_a_time(control, [91.0]) == [["frozen"]]
+
+
+def test_default_reads_the_published_threshold() -> None:
+    published = EpisodeControl.default(475.0)
+    assert published.freeze_threshold == 475.0 and published.threshold == 475.0
+    assert published.freeze_window == 1 and published.restart_episodes == 1
+    assert published.span_tolerance == 0.1 and published.unfreeze_threshold is None
+    adaptive = EpisodeControl.default(None)
+    assert adaptive.freeze_threshold is None and adaptive.threshold is None
+
+
+# ---------------------------------------------------------------------------
 # Restart
 # ---------------------------------------------------------------------------
 def test_restart_after_restart_episodes_unfrozen_episodes() -> None:
@@ -254,7 +311,13 @@ def test_the_spell_takes_every_episode_of_a_frozen_call() -> None:
         ({"freeze_threshold": float("nan")}, "freeze_threshold=nan"),
         ({"freeze_threshold": float("inf")}, "freeze_threshold=inf"),
         ({"freeze_threshold": "high"}, "freeze_threshold='high'"),
-        ({"freeze_threshold": None}, "freeze_threshold=None"),
+        # The adaptive threshold needs span_tolerance (else a model frozen on its first return never thaws).
+        ({"freeze_threshold": None}, "span_tolerance=None"),
+        ({"freeze_threshold": None, "span_tolerance": 0.1, "unfreeze_threshold": 100.0}, "unfreeze_threshold=100.0"),
+        ({"span_tolerance": -0.1}, "span_tolerance=-0.1"),
+        ({"span_tolerance": 1.5}, "span_tolerance=1.5"),
+        ({"span_tolerance": float("nan")}, "span_tolerance=nan"),
+        ({"span_tolerance": "tight"}, "span_tolerance='tight'"),
         ({"freeze_threshold": True}, "freeze_threshold=True"),
         ({"freeze_window": 0}, "freeze_window=0"),
         ({"freeze_window": -3}, "freeze_window=-3"),

@@ -21,6 +21,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
 from sb3_qigmn.episode_control import EpisodeControl, RandomPrior
 
+# The paper's loop without the default recipe's extras: the newest-first pass, no prior, no episode
+# control. The tests of the pass and of the target rule pin it, so they test those mechanisms alone.
+PAPER_LOOP: dict[str, Any] = {"replay_order": "lifo", "episode_control": None, "prior": None}
+
 
 class ChainEnv(gym.Env):
     """obs = [t / 10]; the reward of step t (t = 1, 2, ...) is t; terminates after ``length`` steps.
@@ -116,7 +120,7 @@ def test_zoo_keyword_form_with_schedule() -> None:
         seen.append(progress_remaining)
         return 0.2 * progress_remaining
 
-    model = QIGMN(env=env, policy="IGMNPolicy", learning_rate=schedule, buffer_size=50, seed=0)
+    model = QIGMN(env=env, policy="IGMNPolicy", learning_rate=schedule, buffer_size=50, separate_q_rate=True, seed=0)
     model.learn(400)
     assert seen and min(seen) < 0.5  # called as training progressed
     assert model.igmn is not None and model.igmn.alpha == pytest.approx(0.2 * min(seen[1:]), rel=0.5)
@@ -210,7 +214,7 @@ def test_exploration_is_epsilon_greedy() -> None:
 # ---------------------------------------------------------------------------
 def test_lifo_order_and_single_use() -> None:
     env = DummyVecEnv([lambda: ChainEnv(length=5)])
-    model = QIGMN(env=env, buffer_size=2, gamma=0.5, exploration_initial_eps=0.0, seed=0)
+    model = QIGMN(env=env, buffer_size=2, gamma=0.5, exploration_initial_eps=0.0, seed=0, **PAPER_LOOP)
     learned, _ = _record(model)
     model.learn(10)  # two episodes of 5 steps; the stack of 2 fills at steps 2 and 4, the episode ends at 5
     states = [round(float(x[0]) * 10) for x in learned]
@@ -221,7 +225,12 @@ def test_lifo_order_and_single_use() -> None:
 def test_target_goes_in_the_taken_action_slot() -> None:
     chain = ChainEnv(length=5)
     model = QIGMN(
-        env=DummyVecEnv([lambda: chain]), buffer_size=5, exploration_initial_eps=0.5, exploration_fraction=1.0, seed=1
+        env=DummyVecEnv([lambda: chain]),
+        buffer_size=5,
+        exploration_initial_eps=0.5,
+        exploration_fraction=1.0,
+        seed=1,
+        **PAPER_LOOP,
     )
     learned, _ = _record(model)
     model.learn(20)  # four episodes of 5 steps, one pass each, newest first
@@ -249,7 +258,7 @@ def test_target_rule_terminal_and_truncated() -> None:
     """Terminal: target = r.  Truncated by a TimeLimit: target = r + gamma max_a Q(s'), s' the last obs."""
     gamma = 0.5
     env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=3), max_episode_steps=10)])
-    model = QIGMN(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0)
+    model = QIGMN(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0, **PAPER_LOOP)
     learned, recalled = _record(model)
     model.learn(3)  # one episode, terminated at t = 3
     first = learned[0]  # newest first: the terminal transition 2 -> 3 with reward 3
@@ -257,7 +266,7 @@ def test_target_rule_terminal_and_truncated() -> None:
     assert np.nansum(first[1:]) == pytest.approx(3.0) and np.isnan(first[1:]).sum() == 1
 
     env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=100), max_episode_steps=3)])
-    model = QIGMN(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0)
+    model = QIGMN(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0, **PAPER_LOOP)
     learned, recalled = _record(model)
     model.learn(3)  # one episode, truncated at t = 3
     first = learned[0]
@@ -304,7 +313,8 @@ def test_the_pass_learns_what_q_target_returns() -> None:
             return target
 
     env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=4), max_episode_steps=10)])
-    model = Recording(env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, seed=0)
+    kwargs = {"buffer_size": 10, "gamma": gamma, "exploration_initial_eps": 0.0, "q_init": 7.0, "seed": 0}
+    model = Recording(env=env, **kwargs, **PAPER_LOOP)
     learned, recalled = _record(model)
     model.learn(4)  # one episode, terminated at t = 4, learned newest first
     pass_recalls = [q for s_, q in recalled if s_.shape == (1,)]
@@ -328,7 +338,7 @@ def test_a_subclass_overriding_q_target_changes_what_is_learned() -> None:
 
     def make(cls: type[QIGMN]) -> QIGMN:
         env = DummyVecEnv([lambda: ChainEnv(length=5)])
-        return cls(env=env, buffer_size=5, gamma=0.5, exploration_initial_eps=0.0, q_init=0.0, seed=0)
+        return cls(env=env, buffer_size=5, gamma=0.5, exploration_initial_eps=0.0, q_init=0.0, seed=0, **PAPER_LOOP)
 
     model, plain = make(ConstantTarget), make(QIGMN)
     states = np.arange(5, dtype=np.float32)[:, None] / 10.0  # the states of one episode, t = 0..4
@@ -434,8 +444,28 @@ def test_freeze_on_threshold_stops_learning_and_exploring() -> None:
     assert model.igmn.n_updates_ + model.igmn.n_created_ == updates
 
 
+def test_default_episode_control_reads_the_env_spec(tmp_path: Path) -> None:
+    """``episode_control="auto"``: the published ``reward_threshold``, else the adaptive threshold."""
+    model = QIGMN("CartPole-v1", seed=0)
+    assert isinstance(model.episode_control, EpisodeControl)
+    assert model.episode_control.freeze_threshold == gym.spec("CartPole-v1").reward_threshold == 475.0
+    assert model.episode_control.freeze_window == 1 and model.episode_control.restart_episodes == 1
+    acrobot = QIGMN("Acrobot-v1", seed=0)
+    assert acrobot.episode_control.freeze_threshold == -100.0
+    # ChainEnv is made without a spec: no threshold to read, so the adaptive one.
+    no_spec = QIGMN(env=make_vec_env(lambda: ChainEnv(length=5), n_envs=1), seed=0)  # Monitor: returns
+    assert no_spec.episode_control.freeze_threshold is None and no_spec.episode_control.span_tolerance == 0.1
+    no_spec.learn(20)
+    no_spec.save(tmp_path / "m.zip")
+    loaded = QIGMN.load(tmp_path / "m.zip")  # no env: the saved control, not "auto"
+    assert isinstance(loaded.episode_control, EpisodeControl) and loaded.episode_control.freeze_threshold is None
+    assert loaded.episode_control.n_restarts == no_spec.episode_control.n_restarts > 0
+    with pytest.raises(TypeError, match="QIGMN episode_control must be .* 'auto' or None, got 'Auto'"):
+        QIGMN("CartPole-v1", episode_control="Auto")  # type: ignore[arg-type]
+
+
 def test_frozen_is_read_only_and_forced_through_the_episode_control() -> None:
-    plain = QIGMN("CartPole-v1", seed=0)
+    plain = QIGMN("CartPole-v1", seed=0, episode_control=None)
     assert plain.episode_control is None and not plain.frozen_
     with pytest.raises(AttributeError):
         plain.frozen_ = True  # type: ignore[misc]
@@ -711,7 +741,7 @@ def test_episode_control_and_prior_take_objects_as_well_as_dicts() -> None:
     from_dict = QIGMN("CartPole-v1", seed=0, episode_control={"freeze_threshold": 450.0}, prior={"scale": 5.0})
     assert isinstance(from_dict.episode_control, EpisodeControl) and from_dict.episode_control.freeze_window == 100
     assert isinstance(from_dict.prior, RandomPrior) and from_dict.prior.features is None
-    plain = QIGMN("CartPole-v1", seed=0)
+    plain = QIGMN("CartPole-v1", seed=0, episode_control=None, prior=None)
     assert plain.episode_control is None and plain.prior is None and plain.prior_weights_ is None
 
 
@@ -730,7 +760,7 @@ def test_episode_control_and_prior_of_another_type_raise_type_error(kwargs: dict
 
 def test_prior_adds_a_random_linear_prior_to_the_recalled_q() -> None:
     obs = np.random.default_rng(0).uniform(-0.5, 0.5, size=(64, 4)).astype(np.float32)
-    plain = QIGMN("CartPole-v1", seed=0)
+    plain = QIGMN("CartPole-v1", seed=0, prior=None)
     assert plain.prior_weights_ is None and plain.policy.prior_weights is None
     np.testing.assert_array_equal(plain.policy.q_values(obs), plain.igmn.recall(obs.astype(np.float64), 4))
     model = QIGMN("CartPole-v1", seed=0, q_init=3.0, prior={"scale": 10.0})
@@ -826,7 +856,7 @@ def test_prior_features_past_the_observation_raise_and_close_the_env(monkeypatch
 
 
 def test_policy_refuses_prior_weights_of_the_wrong_shape() -> None:
-    model = QIGMN("CartPole-v1", seed=0)
+    model = QIGMN("CartPole-v1", seed=0, prior=None)
     with pytest.raises(ValueError, match=r"prior_weights must be finite with shape \(2, 4\)"):
         model.policy.set_estimator(model.igmn, np.zeros((4, 2)))
     with pytest.raises(ValueError, match="prior_weights must be finite"):
@@ -938,7 +968,7 @@ def test_every_igmn_argument_qigmn_sets_is_refused_in_igmn_kwargs(monkeypatch: p
 def test_v_min_and_sp_min_go_through_igmn_kwargs() -> None:
     model = QIGMN("CartPole-v1", seed=0, igmn_kwargs={"v_min": 5.0, "sp_min": 3.0})
     assert model.igmn.v_min == 5.0 and model.igmn.sp_min == 3.0
-    assert model.igmn.missing_covariance == "impute"  # QIGMN's default, kept beside them
+    assert model.igmn.missing_covariance == "keep"  # QIGMN's default, kept beside them
     assert QIGMN("CartPole-v1", igmn_kwargs={"missing_covariance": "keep"}).igmn.missing_covariance == "keep"
 
 

@@ -42,9 +42,14 @@ ALGOS: dict[str, tuple[type[StackAlgorithm], str, type]] = {
 both = pytest.mark.parametrize("name", list(ALGOS))
 
 
+# A short stack for QIGMN: a default model that balances keeps its whole episode on the stack (500 steps),
+# and the contracts about learning need passes within a few hundred steps.
+MAKE_KWARGS: dict[str, dict[str, Any]] = {"QIGMN": {"buffer_size": 50}, "IGMNPlanner": {}}
+
+
 def make(name: str, env: Any = None, **kwargs: Any) -> StackAlgorithm:
     cls, env_id, _ = ALGOS[name]
-    return cls(env=env_id if env is None else env, **{"seed": 0, **kwargs})
+    return cls(env=env_id if env is None else env, **{"seed": 0, **MAKE_KWARGS[name], **kwargs})
 
 
 def trained(name: str, steps: int = 300, **kwargs: Any) -> StackAlgorithm:
@@ -145,7 +150,7 @@ def test_save_load_round_trip_without_env(tmp_path: Path, name: str) -> None:
     np.testing.assert_array_equal(greedy(loaded, obs), greedy(model, obs))
     assert loaded.num_timesteps == model.num_timesteps == 300
     if isinstance(model, QIGMN):
-        assert (loaded.buffer_size, loaded.replay_order, loaded.gamma) == (model.buffer_size, "lifo", 0.99)
+        assert (loaded.buffer_size, loaded.replay_order, loaded.gamma) == (model.buffer_size, "random", 0.99)
     else:
         assert loaded.planner_kwargs == model.planner_kwargs
 
@@ -213,7 +218,8 @@ def test_get_parameters_carries_the_model(name: str) -> None:
     assert list(params) == ["policy"]
     assert same_state(params["policy"], model.policy.state_dict())
     prefix = "igmn." if name == "QIGMN" else "planner."
-    assert params["policy"] and all(key.startswith(prefix) for key in params["policy"])
+    own = {"prior_weights"} if name == "QIGMN" else set()  # the default prior's W, beside the estimator
+    assert params["policy"] and all(key.startswith(prefix) or key in own for key in params["policy"])
 
 
 @both
@@ -278,8 +284,9 @@ def test_set_parameters_exact_match_false_takes_a_partial_dict(name: str) -> Non
     model = trained(name)
     obs = probe(model)
     state = deepcopy(model.policy.state_dict())
-    counter = list(state)[-1]  # a count of the estimator's (n_repaired_), which the actions do not read
-    assert counter.endswith("n_repaired_") and isinstance(state[counter], int)
+    # A count of the estimator's, which the actions do not read.
+    counter = next(key for key in state if key.endswith("n_repaired_"))
+    assert isinstance(state[counter], int)
     partial = {"policy": {counter: state[counter] + 7}}
     with pytest.raises(RuntimeError, match="Missing key"):
         model.set_parameters(partial, exact_match=True)
@@ -307,10 +314,10 @@ def test_set_parameters_exact_match_false_ignores_extra_keys_and_checks_the_whol
     state = deepcopy(model.policy.state_dict())
     model.set_parameters({"policy": {"bogus.entry": th.zeros(2)}}, exact_match=False)
     assert same_state(model.policy.state_dict(), state)
-    # a partial dict that makes the whole state inconsistent (too few rows of means) is refused
+    # a partial dict that makes the whole state inconsistent (means one dim short) is refused
     key = next(k for k in state if k.endswith("means_"))
     with pytest.raises(RuntimeError, match="shape"):
-        model.set_parameters({"policy": {key: state[key][:1]}}, exact_match=False)
+        model.set_parameters({"policy": {key: state[key][..., :-1]}}, exact_match=False)
     assert same_state(model.policy.state_dict(), state)
 
 
@@ -555,7 +562,8 @@ COMMON_KEYS = {
     "train/n_updates",
     "igmn/n_components",
 }
-OWN_KEYS = {"QIGMN": {"train/td_error", "train/learning_rate"}, "IGMNPlanner": {"planner/n_plans"}}
+# train/learning_rate only where the rate is used (separate_q_rate=True), as SB3 logs what it applies.
+OWN_KEYS = {"QIGMN": {"train/td_error"}, "IGMNPlanner": {"planner/n_plans"}}
 
 
 @both

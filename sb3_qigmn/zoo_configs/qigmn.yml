@@ -1,78 +1,39 @@
 # Q-IGMN hyperparameters, rl-baselines3-zoo format: `sb3-qigmn train --algo qigmn --env <id>`.
-# Tuned on seeds disjoint from the reported ones; docs/research/tuning.md has every sweep.
+# Each entry lists only what differs from QIGMN's constructor defaults (docs/qigmn.md), tuned on seeds
+# disjoint from the reported ones; docs/research/tuning.md has every sweep.
 CartPole-v1:
-  # Tuned: one linear component, a random linear prior per model, a new model after every unfrozen episode
+  # Differs from the defaults: Q bounds [0, 100] set from the start and a thaw below a return of 400 (tuning.md, CartPole sweeps: 40/40 solved at median 3 on seeds 1319-1358)
   n_timesteps: !!float 1.5e5
   policy: IGMNPolicy
-  buffer_size: 500
-  gamma: 0.99
-  separate_q_rate: false
-  beta: 0.3
-  delta: 0.1
   q_init: 100.0
-  q_std_ini: 30.0
   q_clip: [0.0, 100.0]
-  novelty: state
-  posterior: state
-  exploration_initial_eps: 0.0
-  exploration_final_eps: 0.0
-  max_components: 1
-  replay_order: random
   episode_control:
     freeze_threshold: 475.0
     freeze_window: 1
     unfreeze_threshold: 400.0
     restart_episodes: 1
-  prior:
-    scale: 10.0
-  igmn_kwargs:
-    missing_covariance: keep
 
 CartPole-v0:
-  # Tuned: the CartPole-v1 recipe at CartPole-v0's threshold and episode length
+  # Differs from the defaults: the CartPole-v1 entry at CartPole-v0's threshold, with a stack of its episode length (200)
   n_timesteps: !!float 6e4
   policy: IGMNPolicy
   buffer_size: 200
-  gamma: 0.99
-  separate_q_rate: false
-  beta: 0.3
-  delta: 0.1
   q_init: 100.0
-  q_std_ini: 30.0
   q_clip: [0.0, 100.0]
-  novelty: state
-  posterior: state
-  exploration_initial_eps: 0.0
-  exploration_final_eps: 0.0
-  max_components: 1
-  replay_order: random
   episode_control:
     freeze_threshold: 195.0
     freeze_window: 1
     unfreeze_threshold: 170.0
     restart_episodes: 1
-  prior:
-    scale: 10.0
-  igmn_kwargs:
-    missing_covariance: keep
 
 Acrobot-v1:
-  # Tuned: a random search over bang-bang priors on the first joint's velocity (the IGMN does not learn here)
+  # Differs from the defaults: a prior on the first joint's velocity alone (features [4], scale 30), the paper's separate Q rate and LIFO pass, imputation and its own thaw (tuning.md, Acrobot-v1 sweeps: 60/60 solved, median 0, on seeds 1959-2018)
   n_timesteps: !!float 1.5e5
   policy: IGMNPolicy
-  buffer_size: 500
-  gamma: 0.99
+  separate_q_rate: true
   learning_rate: 0.5
-  beta: 0.3
-  delta: 0.1
-  q_init: 0.0
-  q_std_ini: 30.0
+  replay_order: lifo
   q_clip: [-100.0, 0.0]
-  novelty: state
-  posterior: state
-  exploration_initial_eps: 0.0
-  exploration_final_eps: 0.0
-  max_components: 1
   episode_control:
     freeze_threshold: -100.0
     freeze_window: 1
