@@ -32,6 +32,17 @@ ROOT = Path(__file__).resolve().parents[1]
 DIM = 6
 
 
+def current_rss_mib() -> float:
+    """The process's resident set size now, MiB (``VmRSS`` of /proc/self/status; NaN elsewhere)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
 def peak_rss_mib() -> float:
     """The process's peak resident set size, MiB (Linux reports KiB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -152,6 +163,12 @@ class RunResult:
     first_mean: float
     last_mean: float
     problems: list[str] = field(default_factory=list)
+    env_id: str = "CartPole-v1"
+    updates: int = 0  # single-pass updates of all the models (QIGMN._n_updates)
+    restarts: int = 0
+    frozen_steps: int = 0
+    rss_early: float = float("nan")  # RSS (MiB) at the first check past a tenth of the run
+    rss_end: float = float("nan")
 
 
 def soak_qigmn(env_id: str, steps: int, check_every: int, seed: int) -> RunResult:
@@ -162,12 +179,17 @@ def soak_qigmn(env_id: str, steps: int, check_every: int, seed: int) -> RunResul
 
     problems: list[str] = []
     returns: list[float] = []
+    rss: dict[str, float] = {}
+    frozen = [0]
 
     class Check(BaseCallback):
         def _on_step(self) -> bool:
             returns.extend(float(i["episode"]["r"]) for i in self.locals["infos"] if "episode" in i)
+            frozen[0] += int(self.model.frozen_)
             if self.num_timesteps % check_every == 0:
                 problems.extend(f"at step {self.num_timesteps}: {p}" for p in check_estimator(self.model.igmn))
+                if "early" not in rss and self.num_timesteps >= steps // 10:
+                    rss["early"] = current_rss_mib()
             return True
 
     model = QIGMN(env_id, seed=seed)
@@ -176,9 +198,11 @@ def soak_qigmn(env_id: str, steps: int, check_every: int, seed: int) -> RunResul
     seconds = time.perf_counter() - start
     problems += [f"at the end: {p}" for p in check_estimator(model.igmn)]
     k = min(100, len(returns) // 2)
+    control = model.episode_control
     return RunResult(
         steps, seconds, len(returns), model.n_components_, float(np.mean(returns[:k])), float(np.mean(returns[-k:])),
-        problems,
+        problems, env_id, model._n_updates, 0 if control is None else control.n_restarts, frozen[0],
+        rss.get("early", float("nan")), current_rss_mib(),
     )  # fmt: skip
 
 
@@ -201,7 +225,9 @@ def nan_env_recovery(seed: int) -> str:
                 obs = np.full_like(obs, np.nan)
             return obs, reward, terminated, truncated, info
 
-    model = QIGMN(NaNAt(gym.make("CartPole-v1"), 300), seed=seed)
+    # The episode control off: a default model may freeze on its first 500 after the load, and then
+    # "learns on" would test nothing; this way every episode after the load is learned.
+    model = QIGMN(NaNAt(gym.make("CartPole-v1"), 300), seed=seed, episode_control=None)
     try:
         model.learn(1000)
     except ValueError as exc:
@@ -216,16 +242,16 @@ def nan_env_recovery(seed: int) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         model.save(Path(tmp) / "model")
         loaded = QIGMN.load(Path(tmp) / "model", env=gym.make("CartPole-v1"))
-    before = loaded.igmn.n_updates_
+    before = loaded._n_updates  # the algorithm's count: a restart replaces the estimator and its counters
     loaded.learn(2000)
-    if loaded.igmn.n_updates_ <= before or check_estimator(loaded.igmn):
+    if loaded._n_updates <= before or check_estimator(loaded.igmn):
         raise AssertionError("the loaded model did not learn on")
     return message
 
 
 # --------------------------------------------------------------------------- report
 def report(
-    streams: list[StreamResult], run: RunResult | None, nan_message: str, command: str, rss: float
+    streams: list[StreamResult], runs: list[RunResult], nan_message: str, command: str, rss: float
 ) -> str:  # fmt: skip
     lines = [
         "# Reliability: the soak",
@@ -248,17 +274,26 @@ def report(
             f"| {s.name} | {s.updates:,} | {s.updates / s.seconds:,.0f} | {s.components} | "
             f"{len(s.problems)} | {s.rmse_before:.3g} / {s.rmse_after:.3g} |"
         )
-    if run is not None:
+    if runs:
         lines += [
             "",
-            "## QIGMN, constructor defaults, CartPole-v1",
+            "## QIGMN, constructor defaults",
             "",
-            "| steps | steps/s | episodes | components | problems | mean return, first / last 100 episodes |",
-            "|---|---|---|---|---|---|",
-            f"| {run.steps:,} | {run.steps / run.seconds:,.0f} | {run.episodes:,} | {run.components} | "
-            f"{len(run.problems)} | {run.first_mean:.1f} / {run.last_mean:.1f} |",
+            "Updates: single-pass updates over all the models of the run (each restart builds a new one);",
+            "frozen: the steps played with learning frozen. RSS: the resident memory a tenth into the run and",
+            "at its end (bounded memory: no growth between them).",
+            "",
+            "| env | steps | steps/s | episodes | updates | restarts | frozen steps | components | problems "
+            "| RSS MiB, 10% / end | mean return, first / last 100 episodes |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+            *[
+                f"| {r.env_id} | {r.steps:,} | {r.steps / r.seconds:,.0f} | {r.episodes:,} | {r.updates:,} | "
+                f"{r.restarts:,} | {r.frozen_steps:,} | {r.components} | {len(r.problems)} | "
+                f"{r.rss_early:,.0f} / {r.rss_end:,.0f} | {r.first_mean:.1f} / {r.last_mean:.1f} |"
+                for r in runs
+            ],
         ]
-    problems = [p for s in streams for p in s.problems] + (run.problems if run else [])
+    problems = [p for s in streams for p in s.problems] + [p for r in runs for p in r.problems]
     lines += [
         "",
         "## Bad input mid-run",
@@ -267,7 +302,8 @@ def report(
         "",
         f"> {nan_message}",
         "",
-        "and the model as it was before that step passes every check, saves, loads and learns 2,000 more steps.",
+        "and the model as it was before that step passes every check, saves, loads and learns 2,000 more steps",
+        "(this model has the episode control off, so that every episode after the load is learned).",
         "",
         f"Peak memory (max RSS of the process, everything above included): {rss:,.0f} MiB.",
         "",
@@ -280,6 +316,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--updates", type=int, default=1_000_000, help="estimator updates over all streams")
     parser.add_argument("--env-steps", type=int, default=1_000_000, help="QIGMN env steps (0: skip)")
+    parser.add_argument("--envs", nargs="+", default=["CartPole-v1", "Acrobot-v1"], help="QIGMN's soak envs")
     parser.add_argument("--check-every", type=int, default=10_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--report", help="write the markdown report here (e.g. docs/reliability.md)")
@@ -291,12 +328,14 @@ def main() -> None:
         s = streams[-1]
         print(f"{name}: {s.updates} updates, {s.seconds:.0f} s, {len(s.problems)} problems, "
               f"RMSE {s.rmse_before:.3g} -> {s.rmse_after:.3g}", flush=True)  # fmt: skip
-    run = soak_qigmn("CartPole-v1", args.env_steps, args.check_every, args.seed) if args.env_steps else None
-    if run is not None:
-        print(f"QIGMN: {run.steps} steps, {run.seconds:.0f} s, {len(run.problems)} problems", flush=True)
+    runs = []
+    for env_id in args.envs if args.env_steps else []:
+        runs.append(soak_qigmn(env_id, args.env_steps, args.check_every, args.seed))
+        r = runs[-1]
+        print(f"QIGMN {env_id}: {r.steps} steps, {r.seconds:.0f} s, {len(r.problems)} problems", flush=True)
     nan_message = nan_env_recovery(args.seed)
     command = "python " + " ".join(["benchmarks/soak.py", *sys.argv[1:]])
-    text = report(streams, run, nan_message, command, peak_rss_mib())
+    text = report(streams, runs, nan_message, command, peak_rss_mib())
     if args.report:
         Path(args.report).write_text(text)
     print(text)

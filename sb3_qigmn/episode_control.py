@@ -55,9 +55,10 @@ class EpisodeControl:
         do not thaw a policy that holds on average, a policy frozen on one lucky episode is caught in the
         end. The episode that froze the model is not in that mean. None: off.
     :param span_tolerance: once frozen, learning also resumes when the mean of the returns played since the
-        freeze falls below ``threshold - span_tolerance * span``: the span of the returns seen makes the
-        rule scale-free (a CartPole return and a LunarLander return need no margin of their own). With
-        ``freeze_threshold=None`` it also sets the threshold (above); required then. None: off.
+        freeze falls below ``freeze_threshold - span_tolerance * span``: the span of the returns seen makes
+        the rule scale-free (a CartPole return and a LunarLander return need no margin of their own). With
+        ``freeze_threshold=None`` it also sets the threshold (above), and the thaw compares the mean of the
+        ``n`` returns played frozen with ``best - span_tolerance * span / sqrt(n)``; required then. None: off.
     :param restart_episodes: after this many training episodes in a row that end unfrozen, the algorithm
         discards its estimator and builds a new one (a frozen episode resets the count). None: never.
     :param restart_learns_episode: whether the new model learns the stacks under way (the episode that
@@ -177,7 +178,10 @@ class EpisodeControl:
                 reason = f"mean return {spell_mean:.1f} of the {n} played frozen"
         if reason is None and self.span_tolerance is not None and self._spell:
             spell_mean = float(np.mean(self._spell))
-            floor = (threshold if threshold is not None else self._best) - self._span_allowance()
+            if self.freeze_threshold is not None:
+                floor = self.freeze_threshold - self._span_allowance()
+            else:
+                floor = self._adaptive_floor()
             if spell_mean < floor:
                 reason = f"mean return {spell_mean:.1f} of the {len(self._spell)} played frozen, below {floor:.1f}"
         if reason is None:
@@ -194,6 +198,20 @@ class EpisodeControl:
         if not self._best > self._worst:
             return None
         return self._best - self._span_allowance()
+
+    def _adaptive_floor(self) -> float:
+        """The thaw bar without a published threshold, after ``n`` returns played frozen.
+
+        ``best - 2 * sd - span_tolerance * span / sqrt(n)``, ``sd`` the std of those returns (0 for one).
+        The longer a model is kept, the closer its mean must come to the best return seen, less twice
+        its own spread: a plateau below the best (a model that earns 130 where 140 was seen, with little
+        spread) is left in the end and the search goes on; a model that keeps earning the best (a capped
+        return) is kept for good; a noisy model (a random start state) is not judged against the luckiest
+        single return it or another model ever had.
+        """
+        n = len(self._spell)
+        spread = float(np.std(self._spell, ddof=1)) if n > 1 else 0.0
+        return self._best - 2.0 * spread - self._span_allowance() / math.sqrt(n)
 
     def _span_allowance(self) -> float:
         """``span_tolerance * (best - worst)`` of the training returns so far (0 before two differ)."""

@@ -174,10 +174,23 @@ def test_adaptive_threshold_by_hand() -> None:
     # -150 against best -150, worst -200: threshold -150 - 0.1 * 50 = -155; -150 >= -155: frozen.
     assert _one_at_a_time(control, [-150.0]) == [["frozen"]]
     assert math.isclose(control.threshold, -155.0)
-    # Frozen: the thaw floor is the threshold less a tenth of the span again, -155 - 5 = -160.
-    assert _one_at_a_time(control, [-158.0]) == [[]]
-    # -190: worst stays -200, spell mean (-158 - 190) / 2 = -174 < -160: thawed, and a restart.
-    assert _one_at_a_time(control, [-190.0]) == [["unfrozen", "restart"]]
+    # Frozen, n returns played: the floor is best - 2 sd - 5 / sqrt(n) (sd 0 for one): -155, so -153 holds.
+    assert _one_at_a_time(control, [-153.0]) == [[]]
+    # -154: mean -153.5, sd 0.707, floor -150 - 1.414 - 3.536 = -154.95: holds.
+    assert _one_at_a_time(control, [-154.0]) == [[]]
+    # -199 (worst stays -200): mean -168.7, sd 26.3, floor -205.5: holds, the spread widens the bar.
+    assert _one_at_a_time(control, [-199.0]) == [[]]
+    # Then -160s: the thaw comes at the first n where the mean falls below the floor, computed here.
+    spell = [-153.0, -154.0, -199.0]
+    while True:
+        spell.append(-160.0)
+        floor = -150.0 - 2 * np.std(spell, ddof=1) - 5.0 / math.sqrt(len(spell))
+        expected = [["unfrozen", "restart"]] if np.mean(spell) < floor else [[]]
+        assert _one_at_a_time(control, [-160.0]) == expected, len(spell)
+        if expected != [[]]:
+            break
+        assert len(spell) < 200
+    assert not control.frozen
     # A new best raises the threshold: 0 gives span 200, threshold 0 - 20 = -20.
     assert _one_at_a_time(control, [0.0]) == [["frozen"]]
     assert math.isclose(control.threshold, -20.0)
@@ -191,6 +204,18 @@ def test_adaptive_threshold_freezes_below_the_best() -> None:
     assert not control.frozen
     # 91 is not a new best but lies within a tenth of the span (threshold 90): a keeper.
     assert _one_at_a_time(control, [91.0]) == [["frozen"]]
+
+
+def test_adaptive_thaw_leaves_a_plateau_below_the_best_and_keeps_the_best() -> None:
+    control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    _one_at_a_time(control, [10.0, 140.0])  # frozen at 140 (threshold 140 - 13 = 127)
+    assert control.frozen
+    # A model that plays 130: floor 140 - 13 / sqrt(n) is 127 at n = 1 (holds), 130.8 at n = 2 (thawed).
+    assert _one_at_a_time(control, [130.0, 130.0]) == [[], ["unfrozen", "restart"]]
+    # A model that keeps earning the best return is never thawed (its mean is the best).
+    _one_at_a_time(control, [140.0])
+    assert control.frozen
+    assert _one_at_a_time(control, [140.0] * 50) == [[]] * 50 and control.frozen
 
 
 def test_default_reads_the_published_threshold() -> None:
