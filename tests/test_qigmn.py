@@ -22,8 +22,8 @@ from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
 from sb3_qigmn.episode_control import EpisodeControl, RandomPrior
 
 # The paper's loop without the default recipe's extras: the newest-first pass, no prior, no episode
-# control. The tests of the pass and of the target rule pin it, so they test those mechanisms alone.
-PAPER_LOOP: dict[str, Any] = {"replay_order": "lifo", "episode_control": None, "prior": None}
+# control, no target bounds (the tests that do not set q_init give 0.0: "auto" rebuilds the first model). The tests of the pass and of the target rule pin it, so they test those mechanisms alone.
+PAPER_LOOP: dict[str, Any] = {"replay_order": "lifo", "episode_control": None, "prior": None, "q_clip": None}
 
 
 class ChainEnv(gym.Env):
@@ -214,7 +214,7 @@ def test_exploration_is_epsilon_greedy() -> None:
 # ---------------------------------------------------------------------------
 def test_lifo_order_and_single_use() -> None:
     env = DummyVecEnv([lambda: ChainEnv(length=5)])
-    model = QIGMN(env=env, buffer_size=2, gamma=0.5, exploration_initial_eps=0.0, seed=0, **PAPER_LOOP)
+    model = QIGMN(env=env, buffer_size=2, gamma=0.5, exploration_initial_eps=0.0, q_init=0.0, seed=0, **PAPER_LOOP)
     learned, _ = _record(model)
     model.learn(10)  # two episodes of 5 steps; the stack of 2 fills at steps 2 and 4, the episode ends at 5
     states = [round(float(x[0]) * 10) for x in learned]
@@ -229,6 +229,7 @@ def test_target_goes_in_the_taken_action_slot() -> None:
         buffer_size=5,
         exploration_initial_eps=0.5,
         exploration_fraction=1.0,
+        q_init=0.0,
         seed=1,
         **PAPER_LOOP,
     )
@@ -245,7 +246,7 @@ def test_target_goes_in_the_taken_action_slot() -> None:
 @pytest.mark.parametrize("order", ["fifo", "random"])
 def test_other_replay_orders_still_use_each_transition_once(order: str) -> None:
     env = DummyVecEnv([lambda: ChainEnv(length=6)])
-    model = QIGMN(env=env, buffer_size=6, replay_order=order, seed=0)
+    model = QIGMN(env=env, buffer_size=6, seed=0, q_init=0.0, **{**PAPER_LOOP, "replay_order": order})
     learned, _ = _record(model)
     model.learn(6)
     states = [round(float(x[0]) * 10) for x in learned]
@@ -364,7 +365,8 @@ def test_a_subclass_overriding_q_target_changes_what_is_learned() -> None:
 # Save / load
 # ---------------------------------------------------------------------------
 def test_save_load_round_trip(tmp_path: Path) -> None:
-    model = QIGMN("CartPole-v1", seed=0, buffer_size=100).learn(1500)
+    # No episode control: a restart would replace the estimator, and this test follows one estimator.
+    model = QIGMN("CartPole-v1", seed=0, buffer_size=100, episode_control=None).learn(1500)
     path = tmp_path / "qigmn.zip"
     model.save(path)
     loaded = QIGMN.load(path, env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
@@ -462,6 +464,38 @@ def test_default_episode_control_reads_the_env_spec(tmp_path: Path) -> None:
     assert loaded.episode_control.n_restarts == no_spec.episode_control.n_restarts > 0
     with pytest.raises(TypeError, match="QIGMN episode_control must be .* 'auto' or None, got 'Auto'"):
         QIGMN("CartPole-v1", episode_control="Auto")  # type: ignore[arg-type]
+
+
+def test_auto_q_bounds_and_optimism_come_from_the_rewards_seen() -> None:
+    """``q_clip="auto"``: ``(min(0, r_min), max(0, r_max)) / (1 - gamma)``; ``q_init="auto"``: its upper end."""
+    gamma = 0.5
+    env = DummyVecEnv([lambda: ChainEnv(length=5)])  # rewards 1, 2, 3, 4, 5
+    model = QIGMN(env=env, buffer_size=10, gamma=gamma, seed=0, **{**PAPER_LOOP, "q_clip": "auto"})
+    assert model._return_bounds() is None and model._initial_q() == 0.0  # no reward seen yet
+    np.testing.assert_array_equal(model.igmn.mean_ini[1:], [0.0, 0.0])
+    model.learn(5)  # one episode, one pass
+    low, high = model._return_bounds()
+    assert (low, high) == (0.0, 5.0 / (1.0 - gamma))  # min(0, 1) = 0: an episode may end
+    # The first model, empty at its first pass, was rebuilt at the optimistic bound before it learned.
+    np.testing.assert_array_equal(model.igmn.mean_ini[1:], [10.0, 10.0])
+    assert model.igmn.n_updates_ + model.igmn.n_created_ == 5
+    # The targets are clipped to the bounds.
+    assert model._q_target(5.0, gamma, np.array([100.0, 0.0])) == 10.0
+    assert model._q_target(-3.0, 0.0, np.array([0.0, 0.0])) == 0.0
+    assert model._q_target(1.0, gamma, np.array([4.0, 2.0])) == 3.0  # inside: unchanged
+
+
+def test_auto_q_bounds_of_negative_rewards() -> None:
+    model = QIGMN("Acrobot-v1", seed=0, gamma=0.9)
+    model._reward_range = (-1.0, 0.0)  # Acrobot's rewards
+    assert model._return_bounds() == (-1.0 / (1.0 - 0.9), 0.0) and model._initial_q() == 0.0
+    fixed = QIGMN("Acrobot-v1", seed=0, q_init=3.0, q_clip=(-5.0, 5.0))
+    fixed._reward_range = (-1.0, 0.0)
+    assert fixed._initial_q() == 3.0 and fixed._q_target(-10.0, 0.0, np.zeros(3)) == -5.0
+    with pytest.raises(ValueError, match="invalid QIGMN hyperparameter q_init='high'"):
+        QIGMN("Acrobot-v1", q_init="high")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="invalid QIGMN hyperparameter q_clip='wide'"):
+        QIGMN("Acrobot-v1", q_clip="wide")  # type: ignore[arg-type]
 
 
 def test_frozen_is_read_only_and_forced_through_the_episode_control() -> None:
@@ -782,7 +816,13 @@ def test_prior_bootstraps_from_the_full_q_and_learns_the_residual() -> None:
     gamma = 0.5
     env = DummyVecEnv([lambda: TimeLimit(ChainEnv(length=100), max_episode_steps=3)])
     model = QIGMN(
-        env=env, buffer_size=10, gamma=gamma, exploration_initial_eps=0.0, q_init=7.0, prior={"scale": 2.0}, seed=0
+        env=env,
+        buffer_size=10,
+        gamma=gamma,
+        exploration_initial_eps=0.0,
+        q_init=7.0,
+        seed=0,
+        **{**PAPER_LOOP, "prior": {"scale": 2.0}},
     )
     w = model.prior_weights_
     assert w is not None
