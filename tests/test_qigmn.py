@@ -22,7 +22,8 @@ from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
 from sb3_qigmn.episode_control import EpisodeControl, RandomPrior
 
 # The paper's loop without the default recipe's extras: the newest-first pass, no prior, no episode
-# control, no target bounds (the tests that do not set q_init give 0.0: "auto" rebuilds the first model). The tests of the pass and of the target rule pin it, so they test those mechanisms alone.
+# control, no target bounds (the tests that do not set q_init give 0.0: "auto" rebuilds the first model).
+# The tests of the pass and of the target rule pin it, so they test those mechanisms alone.
 PAPER_LOOP: dict[str, Any] = {"replay_order": "lifo", "episode_control": None, "prior": None, "q_clip": None}
 
 

@@ -137,9 +137,9 @@ def test_launcher_train_enjoy_and_zoo_algorithms(tmp_path: Path, monkeypatch: py
     saved = tmp_path / "logs" / "qigmn" / "CartPole-v1_1" / "CartPole-v1.zip"
     assert saved.exists()
     config = yaml.load((saved.parent / "CartPole-v1" / "config.yml").read_text(), Loader=yaml.UnsafeLoader)
-    assert dict(config)["beta"] == CONFIG["CartPole-v1"]["beta"]  # read from our packaged config by default
+    assert dict(config)["q_init"] == CONFIG["CartPole-v1"]["q_init"]  # read from our packaged config by default
     loaded = QIGMN.load(saved)
-    assert loaded.igmn.n_updates_ + loaded.igmn.n_created_ > 0
+    assert loaded._n_updates > 0  # over all its models (a restart replaces the estimator)
     main(["enjoy", "--algo", "qigmn", "--env", "CartPole-v1", "-f", "logs", "--no-render", "-n", "50"])
     main(["train", "--algo", "ppo", "--env", "CartPole-v1", "-n", "256", "-f", "logs", "--eval-freq", "-1"])
     assert (tmp_path / "logs" / "ppo" / "CartPole-v1_1" / "CartPole-v1.zip").exists()
@@ -219,11 +219,11 @@ def test_sampled_trials_keep_the_config_and_build_a_model(env_id: str, tmp_path:
         kwargs = exp._hyperparams.copy()
         kwargs.update(sampled)
         model = QIGMN(env=exp.create_envs(1, no_log=True), seed=n, **kwargs)
-        assert model.igmn_kwargs == CONFIG[env_id]["igmn_kwargs"]
+        assert model.igmn_kwargs == CONFIG[env_id].get("igmn_kwargs", {})
         assert model.gamma == pytest.approx(1.0 - trial.params["one_minus_gamma"])
         # The draw's prior scale and freeze window land in the config's objects, which keep the rest.
         assert model.prior.scale == trial.params["prior_scale"]
-        assert model.prior.features == (None if "features" not in CONFIG[env_id]["prior"] else (4,))
+        assert model.prior.features == (None if "features" not in CONFIG[env_id].get("prior", {}) else (4,))
         assert model.episode_control.freeze_window == trial.params["freeze_window"]
         assert model.episode_control.freeze_threshold == CONFIG[env_id]["episode_control"]["freeze_threshold"]
         for key in set(sampled) - {"gamma", "learning_rate", "prior", "episode_control"}:
