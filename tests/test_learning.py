@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from gymnasium.envs.classic_control.cartpole import CartPoleEnv
+from gymnasium.wrappers import TimeLimit
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from episodes_to_solve import run_one  # noqa: E402
 
+from sb3_qigmn import QIGMN  # noqa: E402
+from sb3_qigmn.evaluation import EpisodeRecorder  # noqa: E402
 from sb3_qigmn.zoo import DEFAULT_CONFIG, DEFAULT_CONFIGS  # noqa: E402
 
 
@@ -64,3 +69,34 @@ def test_mountaincar_config_solves_every_seed_within_the_target() -> None:
     solved = [run_one("igmn_planner", "MountainCar-v0", seed, 300, True, config)["solved_at"] for seed in (0, 1, 2)]
     assert None not in solved, solved
     assert sorted(solved)[1] <= 10, solved
+
+
+class _UnpublishedCartPole(CartPoleEnv):
+    """CartPole made without a spec: no ``reward_threshold`` to read, so the defaults' adaptive threshold."""
+
+
+def _default_returns(env: Any, seed: int, episodes: int) -> list[float]:
+    model = QIGMN(env, seed=seed)
+    recorder = EpisodeRecorder(max_episodes=episodes)
+    model.learn(10**6, callback=recorder)
+    return recorder.log.returns
+
+
+def test_the_defaults_learn_cartpole() -> None:
+    """Smoke of the constructor defaults (``QIGMN("CartPole-v1")``, nothing else): on seeds 0-2, the median
+    seed's mean training return over episodes 30-60 is far above a random policy's (~22) and near the cap.
+
+    The generality suite (``benchmarks/generality.py``) measures the defaults on ten seeds and eleven tasks.
+    """
+    means = [float(np.mean(_default_returns("CartPole-v1", seed, 60)[30:])) for seed in (0, 1, 2)]
+    assert sorted(means)[1] > 300.0, means
+
+
+def test_the_defaults_learn_without_a_published_threshold() -> None:
+    """The same on a CartPole that publishes no threshold: the adaptive threshold freezes good models."""
+    means = []
+    for seed in (0, 1, 2):
+        env = TimeLimit(_UnpublishedCartPole(), max_episode_steps=500)
+        assert env.spec is None
+        means.append(float(np.mean(_default_returns(env, seed, 60)[30:])))
+    assert sorted(means)[1] > 150.0, means
