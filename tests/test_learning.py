@@ -92,11 +92,16 @@ def test_the_defaults_learn_cartpole() -> None:
     assert sorted(means)[1] > 300.0, means
 
 
+@pytest.mark.slow
 def test_the_defaults_learn_without_a_published_threshold() -> None:
-    """The same on a CartPole that publishes no threshold: the adaptive threshold freezes good models."""
+    """The same on a CartPole that publishes no threshold (the adaptive threshold), over 200 episodes: the
+    median of seeds 0-2 averages far above random over episodes 150-200. Slower to get there than with a
+    published threshold: a model kept on a plateau below the best return is left only once its returns
+    show it (docs/design.md, "The defaults"); seed 0 stays on such a plateau (about 60) for 200 episodes.
+    """
     means = []
     for seed in (0, 1, 2):
         env = TimeLimit(_UnpublishedCartPole(), max_episode_steps=500)
         assert env.spec is None
-        means.append(float(np.mean(_default_returns(env, seed, 60)[30:])))
+        means.append(float(np.mean(_default_returns(env, seed, 200)[150:])))
     assert sorted(means)[1] > 150.0, means
