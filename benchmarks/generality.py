@@ -381,6 +381,19 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path) -> str:
     return text
 
 
+def _merge_record(path: Path, record: dict[str, Any]) -> dict[tuple[str, str, int], dict[str, Any]]:
+    """Add one record to the file under a lock, re-reading it first: two suites may run side by side
+    (e.g. one worker each for different algos) without losing each other's records."""
+    import fcntl
+
+    with open(path.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        records = load_records(path)
+        records[record_key(record)] = record
+        save_records(path, records)
+    return records
+
+
 # --------------------------------------------------------------------------- CLI
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -416,8 +429,7 @@ def main() -> None:
                 except Exception as exc:  # report, keep the other runs going
                     print(f"[{done}/{len(jobs)}] {algo} {env_id} seed {seed}: FAILED {exc!r}", flush=True)
                     continue
-                records[record_key(r)] = r
-                save_records(out_path, records)
+                records = _merge_record(out_path, r)
                 status = f"solved at {r['solved_at']}" if r["solved_at"] is not None else "not solved"
                 print(
                     f"[{done}/{len(jobs)}] {algo:>9} {env_id:<34} seed {seed}: {status:<16} "
