@@ -287,6 +287,66 @@ def aggregates(by_task: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]
     return lines
 
 
+def _summary(runs: list[dict[str, Any]]) -> tuple[int, float, float, float]:
+    """(solved runs, median censored episodes before solve, mean first-100, mean last-100) of a row."""
+    solved = sum(r["solved_at"] is not None for r in runs)
+    median = float(np.median([censored_score(r) for r in runs]))
+    first = _mean([_mean(r["returns"][:WINDOW]) for r in runs])
+    last = _mean([_mean(r["returns"][-WINDOW:]) for r in runs])
+    return solved, median, first, last
+
+
+def target_rows(by_task: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]:
+    """The generality issue's targets, task by task, from the recorded rows (a missing row: "not run").
+
+    - solve: where the better baseline (more seeds solved, then the lower median) solves at least half
+      its seeds within the budget, Q-IGMN solves 9 of 10 (the same fraction of its seeds) with a median
+      at most a fifth of that baseline's (an episode-0 solve counts as 1 in the ratio);
+    - first 100: Q-IGMN's first-100 mean is at least the better baseline's last-100 mean (the higher one);
+    - learning counts: ``qigmn_off`` solves fewer seeds, or its median is at least twice Q-IGMN's.
+    """
+    lines = [
+        "| task | solve target | first-100 target | learning counts |",
+        "|---|---|---|---|",
+    ]
+    for task in TASKS:
+        rows = by_task.get(task.env_id, {})
+        q = rows.get("qigmn")
+        baselines = {a: _summary(rows[a]) + (len(rows[a]),) for a in ("dqn", "ppo") if rows.get(a)}
+        if not q:
+            lines.append(f"| {task.env_id} | not run | not run | not run |")
+            continue
+        q_solved, q_median, q_first, _ = _summary(q)
+        if baselines:
+            best = min(baselines, key=lambda a: (-baselines[a][0] / baselines[a][4], baselines[a][1]))
+            b_solved, b_median, _, _, b_n = baselines[best]
+            if b_solved * 2 < b_n:
+                solve = f"n/a: no baseline solves half its seeds (the better, {best}: {b_solved}/{b_n})"
+            else:
+                ok = q_solved * 10 >= 9 * len(q) and max(q_median, 1.0) * 5 <= max(b_median, 1.0)
+                solve = (
+                    f"{'met' if ok else 'NOT met'}: {q_solved}/{len(q)}, median {format_median(q_median)} "
+                    f"against {best}'s {format_median(b_median)} ({b_solved}/{b_n})"
+                )
+            top = max(baselines, key=lambda a: baselines[a][3])
+            top_last = baselines[top][3]
+            first = f"{'met' if q_first >= top_last else 'NOT met'}: {q_first:.1f} against {top}'s {top_last:.1f}"
+        else:
+            solve = first = "no baseline run"
+        off = rows.get("qigmn_off")
+        if off:
+            o_solved, o_median, _, _ = _summary(off)
+            counts = o_solved < q_solved or o_median >= 2 * max(q_median, 1.0)
+            learning = (
+                f"{'yes' if counts else 'NO'}: off {o_solved}/{len(off)} (median {format_median(o_median)}), "
+                f"on {q_solved}/{len(q)} ({format_median(q_median)})"
+            )
+        else:
+            learning = "not run"
+        lines.append(f"| {task.env_id} | {solve} | {first} | {learning} |")
+    return lines
+
+
 def plot(by_task: dict[str, dict[str, list[dict[str, Any]]]], img_dir: Path) -> str:
     """One panel per task: the 100-episode running mean of the training return, mean over seeds."""
     import matplotlib
@@ -362,6 +422,14 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path) -> str:
             group = by_task.get(task.env_id, {}).get(algo)
             if group:
                 lines.append(task_row(task, algo, sorted(group, key=lambda r: r["seed"])))
+    lines += [
+        "",
+        "## The targets",
+        "",
+        "The generality issue's targets, computed from the rows above (`target_rows` in the script says how):",
+        "",
+        *target_rows(by_task),
+    ]
     complete = {t: a for t, a in by_task.items() if all(x in a for x in ALGOS)}
     agg = aggregates(complete)
     if agg:
