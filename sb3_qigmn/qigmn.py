@@ -98,8 +98,9 @@ class QIGMN(StackAlgorithm):
     :param novelty: ``"all"`` observed dims (paper) or ``"state"`` dims only enter the creation test.
     :param posterior: the posteriors of an update come from ``"all"`` observed dims (paper) or from the
         ``"state"`` only, as in recall (then a target never picks which component learns it).
-    :param max_components: cap on the number of components (None: no cap; 1: each action's Q is
-        linear in the state).
+    :param max_components: cap on the number of components (None: no cap; 1, the default: each action's
+        Q is linear in the state; uncapped, the components grew without bound and learned worse, and a
+        cap of 16 or 64 learned worse still: docs/design.md, "The defaults").
     :param replay_order: order of the single pass: ``"lifo"`` (paper), ``"fifo"``, ``"random"``.
     :param q_clip: ``(low, high)`` bounds of the Q-learning targets, e.g. ``(r_min, r_max) / (1 - gamma)``:
         guards against extrapolated Q-values feeding back into their own targets. ``"auto"``: the bounds
@@ -110,7 +111,8 @@ class QIGMN(StackAlgorithm):
         :meth:`EpisodeControl.default` at the env's ``spec.reward_threshold`` (an adaptive threshold when
         the env publishes none). None: off (learn on every episode).
     :param prior: a :class:`~sb3_qigmn.episode_control.RandomPrior` or the dict of its arguments
-        (``scale``, ``features``): each new model starts as a random linear policy. None: off.
+        (``scale``, ``features``): each new model starts as a random linear policy (the default, scale 10:
+        the search over models that the default episode control runs needs models that differ). None: off.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``missing_covariance``, default here
         ``"keep"``; ``min_shrink``, ``variance_floor``, ``v_min``/``sp_min``). Keys that QIGMN derives
         from its own arguments raise a ValueError.
