@@ -224,16 +224,22 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def task_row(task: Task, algo: str, runs: list[dict[str, Any]]) -> str:
-    """One table row: solved, median episodes before solve, first/last-100 means, steps/s."""
-    scores = [censored_score(r) for r in runs]
+def _summary(runs: list[dict[str, Any]]) -> tuple[int, float, float, float]:
+    """(solved runs, median censored episodes before solve, mean first-100, mean last-100) of a row."""
     solved = sum(r["solved_at"] is not None for r in runs)
-    mark = "" if solved == len(runs) else ">"
+    median = float(np.median([censored_score(r) for r in runs]))
     first = _mean([_mean(r["returns"][:WINDOW]) for r in runs])
     last = _mean([_mean(r["returns"][-WINDOW:]) for r in runs])
+    return solved, median, first, last
+
+
+def task_row(task: Task, algo: str, runs: list[dict[str, Any]]) -> str:
+    """One table row: solved, median episodes before solve, first/last-100 means, steps/s."""
+    solved, median, first, last = _summary(runs)
+    mark = "" if solved == len(runs) else ">"
     sps = sum(r["total_steps"] for r in runs) / max(sum(r["total_seconds"] for r in runs), 1e-9)
     return (
-        f"| {task.env_id} | {algo} | {solved}/{len(runs)} | {mark}{format_median(float(np.median(scores)))} "
+        f"| {task.env_id} | {algo} | {solved}/{len(runs)} | {mark}{format_median(median)} "
         f"| {first:.1f} | {last:.1f} | {sps:,.0f} |"
     )
 
@@ -285,15 +291,6 @@ def aggregates(by_task: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]
             f"| {every}/{len(tasks)} | {solved}/{len(runs)} |"
         )
     return lines
-
-
-def _summary(runs: list[dict[str, Any]]) -> tuple[int, float, float, float]:
-    """(solved runs, median censored episodes before solve, mean first-100, mean last-100) of a row."""
-    solved = sum(r["solved_at"] is not None for r in runs)
-    median = float(np.median([censored_score(r) for r in runs]))
-    first = _mean([_mean(r["returns"][:WINDOW]) for r in runs])
-    last = _mean([_mean(r["returns"][-WINDOW:]) for r in runs])
-    return solved, median, first, last
 
 
 def target_rows(by_task: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]:

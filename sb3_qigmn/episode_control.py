@@ -17,7 +17,7 @@ import numpy as np
 
 from sb3_qigmn.igmn import is_finite_real
 
-__all__ = ["EpisodeControl", "EpisodeEvent", "RandomPrior", "as_episode_control", "as_prior"]
+__all__ = ["EpisodeControl", "EpisodeEvent", "RandomPrior", "as_episode_control", "as_prior", "is_auto"]
 
 
 @dataclass(frozen=True)
@@ -288,6 +288,11 @@ def _from_dict(value: Any, cls: type, name: str) -> Any:
     raise TypeError(f"QIGMN {name} must be a dict of {cls.__name__} arguments or a {cls.__name__}, got {value!r}")
 
 
+def is_auto(value: object) -> bool:
+    """Whether a hyperparameter is the string "auto" (an array or tuple compared to it would be elementwise)."""
+    return isinstance(value, str) and value == "auto"
+
+
 def as_episode_control(
     value: EpisodeControl | dict[str, Any] | Literal["auto"] | None,
 ) -> EpisodeControl | Literal["auto"] | None:
@@ -296,7 +301,7 @@ def as_episode_control(
     ``"auto"`` stays as it is: :meth:`EpisodeControl.default` needs the env's spec, which QIGMN reads
     once it has the env.
     """
-    if value == "auto":
+    if is_auto(value):
         return "auto"
     if isinstance(value, str):  # a misspelt "auto" or a threshold as text: a type error naming the choices
         raise TypeError(

@@ -19,7 +19,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_qigmn.buffers import ReplayOrder, StackContents
 from sb3_qigmn.common import StackAlgorithm, box_bounds
-from sb3_qigmn.episode_control import EpisodeControl, RandomPrior, as_episode_control, as_prior
+from sb3_qigmn.episode_control import EpisodeControl, RandomPrior, as_episode_control, as_prior, is_auto
 from sb3_qigmn.igmn import IGMN, is_finite_real
 from sb3_qigmn.policies import IGMNPolicy
 
@@ -40,11 +40,6 @@ _IGMN_KWARGS_SET_BY_QIGMN = {
     "mean_ini": "use QIGMN(q_init=...)",
     "max_components": "use QIGMN(max_components=...)",
 }
-
-
-def _is_auto(value: object) -> bool:
-    """Whether a hyperparameter is the string "auto" (an array or tuple compared to it would be elementwise)."""
-    return isinstance(value, str) and value == "auto"
 
 
 def _check_igmn_kwargs(igmn_kwargs: dict[str, Any]) -> None:
@@ -217,14 +212,14 @@ class QIGMN(StackAlgorithm):
             "delta": params["delta"] > 0.0 and np.isfinite(params["delta"]),
             "unbounded_range": params["unbounded_range"] > 0.0 and np.isfinite(params["unbounded_range"]),
             "q_std_ini": params["q_std_ini"] > 0.0 and np.isfinite(params["q_std_ini"]),
-            "q_init": _is_auto(params["q_init"]) or (is_finite_real(params["q_init"])),
+            "q_init": is_auto(params["q_init"]) or (is_finite_real(params["q_init"])),
             "buffer_size": isinstance(params["buffer_size"], (int, np.integer)) and params["buffer_size"] >= 1,
             "novelty": params["novelty"] in ("all", "state"),
             "posterior": params["posterior"] in ("all", "state"),
             "replay_order": params["replay_order"] in ("lifo", "fifo", "random"),
         }
         q_clip = params["q_clip"]
-        if q_clip is not None and not _is_auto(q_clip):
+        if q_clip is not None and not is_auto(q_clip):
             checks["q_clip"] = len(q_clip) == 2 and bool(np.all(np.isfinite(q_clip))) and q_clip[0] < q_clip[1]
         lr = params["learning_rate"]
         if not callable(lr):
@@ -242,7 +237,7 @@ class QIGMN(StackAlgorithm):
         self.policy.set_estimator(self._build_estimator(), self._draw_prior())
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
         # A tuple here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
-        if self.q_clip is not None and not _is_auto(self.q_clip):
+        if self.q_clip is not None and not is_auto(self.q_clip):
             self.q_clip = (float(self.q_clip[0]), float(self.q_clip[1]))
 
     def _resolve_episode_control(self) -> None:
@@ -251,7 +246,7 @@ class QIGMN(StackAlgorithm):
         The threshold is ``env.spec.reward_threshold`` of the first env (None when the env has no spec or
         publishes none: the adaptive threshold). Only once: a loaded model keeps the control it saved.
         """
-        if not _is_auto(self.episode_control) or self.env is None:
+        if not is_auto(self.episode_control) or self.env is None:
             return
         try:
             spec = self.env.get_attr("spec", indices=[0])[0]
@@ -274,7 +269,7 @@ class QIGMN(StackAlgorithm):
 
     def _initial_q(self) -> float:
         """The Q-value a new model starts at: ``q_init``, or with "auto" the upper return bound (0 before any)."""
-        if not _is_auto(self.q_init):
+        if not is_auto(self.q_init):
             return float(self.q_init)
         bounds = self._return_bounds()
         return 0.0 if bounds is None else bounds[1]
@@ -287,7 +282,7 @@ class QIGMN(StackAlgorithm):
         """
         low, high = self._reward_range
         self._reward_range = (min(low, float(np.min(rewards))), max(high, float(np.max(rewards))))
-        if _is_auto(self.q_init) and self.igmn is not None and self.igmn.n_components_ == 0:
+        if is_auto(self.q_init) and self.igmn is not None and self.igmn.n_components_ == 0:
             if self.igmn.mean_ini[-1] != self._initial_q():
                 self.policy.set_estimator(self._build_estimator(), self.prior_weights_)
 
@@ -443,7 +438,7 @@ class QIGMN(StackAlgorithm):
         :param q_next: Q-values of the next state, shape (n_actions,), prior included
         """
         target = float(reward + discount * q_next.max())
-        bounds = self._return_bounds() if _is_auto(self.q_clip) else self.q_clip
+        bounds = self._return_bounds() if is_auto(self.q_clip) else self.q_clip
         if bounds is not None:
             target = min(max(target, bounds[0]), bounds[1])
         if not math.isfinite(target):

@@ -31,7 +31,6 @@ Acrobot-v1:
   n_timesteps: !!float 1.5e5
   policy: IGMNPolicy
   separate_q_rate: true
-  learning_rate: 0.5
   replay_order: lifo
   q_clip: [-100.0, 0.0]
   episode_control:
