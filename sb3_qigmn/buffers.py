@@ -99,16 +99,26 @@ class LIFOReplayBuffer(ReplayBuffer):
         if max(positions) >= self.buffer_size:
             full = [i for i, p in enumerate(positions) if p >= self.buffer_size]
             raise RuntimeError(f"stack of env(s) {full} is full: pop() it before pushing more transitions")
-        # One env (the common case): a basic-index view instead of a fancy-index scatter.
-        rows, cols = (positions[0], slice(0, 1)) if self.n_envs == 1 else (self.env_pos, self._env_index)
-        self.observations[rows, cols] = np.asarray(obs).reshape((self.n_envs, *self.obs_shape))
-        self.next_observations[rows, cols] = np.asarray(next_obs).reshape((self.n_envs, *self.obs_shape))
-        self.actions[rows, cols] = np.asarray(action).reshape((self.n_envs, self.action_dim))
-        self.rewards[rows, cols] = reward
-        self.dones[rows, cols] = done
+        if self.n_envs == 1:
+            # One env (the common case): row p of each array, one basic-index copy per array (a fancy-index
+            # scatter and the per-env list below cost more than the copies themselves).
+            row: Any = positions[0]
+            truncated: Any = infos[0].get("TimeLimit.truncated", False)
+        else:
+            row = (self.env_pos, self._env_index)
+            truncated = np.array([info.get("TimeLimit.truncated", False) for info in infos]).reshape(-1)
+        shape = (self.n_envs, *self.obs_shape)
+        self.observations[row] = np.asarray(obs).reshape(shape)
+        self.next_observations[row] = np.asarray(next_obs).reshape(shape)
+        self.actions[row] = np.asarray(action).reshape((self.n_envs, self.action_dim))
+        self.rewards[row] = reward
+        self.dones[row] = done
         # As SB3's ReplayBuffer: a flag per env, given as a bool or as a one-element array.
-        self.timeouts[rows, cols] = np.array([info.get("TimeLimit.truncated", False) for info in infos]).reshape(-1)
-        self.env_pos += 1
+        self.timeouts[row] = truncated
+        if self.n_envs == 1:
+            self.env_pos[0] = row + 1  # a scalar store: an in-place ufunc costs microseconds here
+        else:
+            self.env_pos += 1
         self.pos = max(positions) + 1
         self.full = min(positions) + 1 == self.buffer_size
 

@@ -676,6 +676,8 @@ def _conditional(
     x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
     if len(sp) == 1:
         # One component: its posterior is 1 whatever the distance, so the mean is its x_t (exactly: 1 * x).
+        if not return_cov:  # acting recalls one state per step: no posterior array needed
+            return x_t[0], None
         post = np.ones((1, len(x_in)))
         mean = x_t[0]
     else:

@@ -126,6 +126,15 @@ class ArrayQPolicy(BasePolicy):
         self.state_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
 
+    def set_training_mode(self, mode: bool) -> None:
+        """Put the policy in training or evaluation mode (``nn.Module.train``), only when it changes.
+
+        SB3 calls this at every ``collect_rollouts``, which a stack algorithm runs every env step; the
+        module walk costs more than the step's recall. The policy has no layers whose mode matters.
+        """
+        if self.training != mode:
+            super().set_training_mode(mode)
+
     def q_values(self, states: np.ndarray) -> np.ndarray:
         """Q-values of each state.
 
