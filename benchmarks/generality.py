@@ -502,7 +502,10 @@ def main() -> None:
                     f"{r['total_seconds']:6.0f} s ({time.time() - start:.0f} s elapsed)",
                     flush=True,
                 )
-    runs = [r for r in records.values() if r["env"] in args.tasks and r["algo"] in args.algos]
+    # The report covers every recorded run of the suite at these seeds, not only this call's tasks and
+    # algos: a run that adds one baseline must not rewrite docs/generality.md without the others.
+    suite, seeds = {t.env_id for t in TASKS}, set(parse_seeds(args.seeds))
+    runs = [r for r in records.values() if r["env"] in suite and r["seed"] in seeds]
     if not runs:
         sys.exit("no runs recorded")
     command = "python " + " ".join([os.path.relpath(sys.argv[0], ROOT), *sys.argv[1:]])

@@ -12,8 +12,12 @@ thread (the machine is shared: read the ratios, not the rates). Rows:
 
 With ``--zoo-run`` the zoo entry trains its whole ``n_timesteps`` beside a reference of the same length.
 
-    python benchmarks/throughput.py                 # 30,000 steps each
+    python benchmarks/throughput.py                 # 30,000 steps each, 3 rounds
     python benchmarks/throughput.py --zoo-run       # plus the whole zoo run (150,000 steps)
+
+Every row is timed right after its own reference run, in rounds, and the median of the per-round ratios
+is printed: the machine's load moves between rows, and a ratio to a reference taken minutes earlier
+measures the load, not the code.
 """
 
 from __future__ import annotations
@@ -70,15 +74,22 @@ def reference(steps: int, seed: int) -> float:
     )
 
 
+def warm_up(seed: int) -> None:
+    """A short QIGMN run and IGMN stream first: numba loads its cached kernels on first use (a tenth of a
+    second each), which is not a step's cost. Without this the first row that uses a kernel pays for it."""
+    QIGMN("CartPole-v1", seed=seed).learn(600)
+    learn_calls_per_second(6, n=50)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=30_000)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of every row; the median ratio is printed")
     parser.add_argument("--zoo-run", action="store_true", help="also the zoo entry's whole n_timesteps")
     args = parser.parse_args()
     th.set_num_threads(1)
-    ref = reference(args.steps, args.seed)
-    print(f"{'SB3 off-policy loop, random actions (reference)':<52} {ref:9,.0f} steps/s   1.00x", flush=True)
+    warm_up(args.seed)
     rows: list[tuple[str, Callable[[], float]]] = [
         ("QIGMN, constructor defaults", lambda: steps_per_second(
             lambda: QIGMN("CartPole-v1", seed=args.seed), args.steps)),
@@ -94,11 +105,24 @@ def main() -> None:
         ("PPO, library defaults", lambda: steps_per_second(
             lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu"), args.steps)),
     ]  # fmt: skip
-    for name, measure in rows:
-        rate = measure()
-        print(
-            f"{name:<52} {rate:9,.0f} {'steps/s' if 'calls' not in name else 'calls/s'} {rate / ref:6.2f}x", flush=True
-        )
+    # Each round measures the reference just before each row, so a row's ratio is taken against the
+    # machine as it was a few seconds earlier; the median over rounds damps the shared machine's swings.
+    ratios: dict[str, list[float]] = {name: [] for name, _ in rows}
+    rates: dict[str, list[float]] = {name: [] for name, _ in rows}
+    refs: list[float] = []
+    for _ in range(args.rounds):
+        for name, measure in rows:
+            ref = reference(args.steps, args.seed)
+            rate = measure()
+            refs.append(ref)
+            rates[name].append(rate)
+            ratios[name].append(rate / ref)
+    print(f"# {args.rounds} rounds; rates are medians, ratios the median of the per-round ratios (range in brackets)")
+    print(f"{'SB3 off-policy loop, random actions (reference)':<52} {np.median(refs):9,.0f} steps/s   1.00x")
+    for name, _ in rows:
+        unit = "calls/s" if "calls" in name else "steps/s"
+        r = ratios[name]
+        print(f"{name:<52} {np.median(rates[name]):9,.0f} {unit} {np.median(r):6.2f}x  [{min(r):.2f}-{max(r):.2f}]")
     if args.zoo_run:
         budget = int(yaml.safe_load(DEFAULT_CONFIG.read_text())["CartPole-v1"]["n_timesteps"])
         zoo = steps_per_second(lambda: QIGMN("CartPole-v1", seed=args.seed, **zoo_kwargs("CartPole-v1")), budget)

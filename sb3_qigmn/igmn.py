@@ -183,8 +183,18 @@ def all_finite(*arrays: np.ndarray) -> bool:
     """
     total = 0.0
     for a in arrays:
-        total += float(_SUM(a, None))
+        total += _finite_sum(a) if isinstance(a, np.ndarray) and a.dtype.kind == "f" else float(_SUM(a, None))
     return math.isfinite(total) or all(bool(np.isfinite(a).all()) for a in arrays)
+
+
+@numba.njit(cache=True)
+def _finite_sum(a: np.ndarray) -> float:
+    """The sum of a float array's entries in float64, compiled: a numpy reduction's call costs more than
+    the few entries of an observation. Only its finiteness is used (the order of the sum is moot)."""
+    total = 0.0
+    for value in a.flat:
+        total += value
+    return total
 
 
 @lru_cache(maxsize=256)
@@ -524,35 +534,83 @@ def _add_conditional_block(
 
 
 def _apply_variance_floor(
-    precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray, min_bound: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    precisions: np.ndarray, log_det: np.ndarray, max_precision: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Rescale components whose conditional precision exceeds ``max_precision``.
+
+    Called only when :func:`_guard_summary` found a diagonal entry above its bound.
 
     Parameters
     ----------
     precisions : ndarray of shape (K, D, D)
     log_det : ndarray of shape (K,)
     max_precision : ndarray of shape (D,)
-    min_bound : float
-        ``max_precision.min()`` (constant per model, so the caller keeps it).
 
     Returns
     -------
-    precisions, log_det : rescaled copies (or the inputs when nothing exceeds).
-    diag : ndarray of shape (K, D), the diagonal of the returned precisions.
+    precisions, log_det : rescaled copies.
     """
     diag = precisions.diagonal(0, 1, 2)
-    # One reduction decides the common case: nothing exceeds the smallest bound.
-    if _MAX(diag, None) <= min_bound or not _ANY(diag > max_precision, None):
-        return precisions, log_det, diag
     # Diagonal congruence D Lam D with d_i = sqrt(max / Lam_ii) where exceeded:
     # PD-preserving and exact; log|C| grows by -2 sum log d_i.
     d = np.sqrt(np.minimum(max_precision / diag, 1.0))
     scaled = precisions * (d[:, :, None] * d[:, None, :])
-    return scaled, log_det - 2.0 * np.log(d).sum(1), scaled.diagonal(0, 1, 2)
+    return scaled, log_det - 2.0 * np.log(d).sum(1)
 
 
-def _uncertified(diag: np.ndarray, log_det: np.ndarray) -> np.ndarray:
+@numba.njit(cache=True)
+def _guard_summary(
+    precisions: np.ndarray, log_det: np.ndarray, delta_mu: np.ndarray, max_precision: np.ndarray
+) -> tuple[bool, float]:
+    """What the update's first guards need, in one pass over the new parameters (compiled: at K=1, D=6
+    the numpy reductions it replaces cost more than the update).
+
+    Parameters
+    ----------
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+    delta_mu : ndarray of shape (K, D)
+    max_precision : ndarray of shape (D,), the variance floor's bound on each diagonal entry
+
+    Returns
+    -------
+    exceeds : whether a diagonal entry is above ``max_precision`` (the variance floor applies)
+    total : the sum of every entry of the three arrays; finite proves them all finite (NaN and inf
+        propagate), else the caller tests entry by entry
+    """
+    n, dim = precisions.shape[0], precisions.shape[1]
+    exceeds = False
+    total = 0.0
+    for k in range(n):
+        for i in range(dim):
+            if precisions[k, i, i] > max_precision[i]:
+                exceeds = True
+            for j in range(dim):
+                total += precisions[k, i, j]
+            total += delta_mu[k, i]
+        total += log_det[k]
+    return exceeds, total
+
+
+@numba.njit(cache=True)
+def _pd_bounds(precisions: np.ndarray, log_det: np.ndarray) -> np.ndarray:
+    """``log(det R / D^(D-1))`` of :func:`_uncertified` for each (K, D, D) precision, shape (K,).
+
+    NaN when a diagonal entry is not positive (or not a number): such a matrix is never certified.
+    """
+    n, dim = precisions.shape[0], precisions.shape[1]
+    offset = (dim - 1) * math.log(dim)
+    bounds = np.empty(n)
+    for k in range(n):
+        sum_log_diag = 0.0
+        for i in range(dim):
+            d = precisions[k, i, i]
+            sum_log_diag += math.log(d) if d > 0.0 else math.nan
+        bounds[k] = -log_det[k] - sum_log_diag - offset
+    return bounds
+
+
+def _uncertified(precisions: np.ndarray, log_det: np.ndarray) -> np.ndarray:
     """Components whose positive definiteness the tracked ``log|C|`` does not certify.
 
     With ``R = D^-1/2 Lam D^-1/2`` (unit diagonal, so its eigenvalues sum to D),
@@ -560,7 +618,7 @@ def _uncertified(diag: np.ndarray, log_det: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    diag : ndarray of shape (K, D), the diagonals of the precisions.
+    precisions : ndarray of shape (K, D, D)
     log_det : ndarray of shape (K,), their tracked ``log|C|``.
 
     Returns
@@ -568,15 +626,7 @@ def _uncertified(diag: np.ndarray, log_det: np.ndarray) -> np.ndarray:
     mask : ndarray of bool, shape (K,); True where a Cholesky check is needed
         (bound below 1e-10, a non-positive diagonal entry, or a non-finite value).
     """
-    return ~(_log_pd_bound(diag, log_det) >= _LOG_PD_CERTIFICATE)
-
-
-def _log_pd_bound(diag: np.ndarray, log_det: np.ndarray) -> np.ndarray:
-    """``log(det R / D^(D-1))`` of :func:`_uncertified`, shape (K,); NaN when a diagonal entry is <= 0."""
-    dim = diag.shape[1]
-    # A non-positive diagonal entry (only in a matrix rounding already broke) gives NaN here, which
-    # every ``>=`` test counts as uncertified; numpy may warn about that log, it is not worth an errstate.
-    return -log_det - _SUM(np.log(diag), 1) - (dim - 1) * math.log(dim)
+    return ~(_pd_bounds(precisions, log_det) >= _LOG_PD_CERTIFICATE)
 
 
 def _repair_indefinite(precisions: np.ndarray, log_det: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -926,7 +976,6 @@ class IGMN:
         self._sigma2 = np.array(sigma, dtype=float) ** 2
         self._mean_ini = np.array(mean_ini, dtype=float)
         self._max_precision = 1.0 / (self.variance_floor * self._sigma2)
-        self._max_precision_min = float(self._max_precision.min())
         self._prec_ini = np.diag(1.0 / self._sigma2)
         self._log_det_ini = float(np.sum(np.log(self._sigma2)))
         self._checked_rates = (self.beta, self.alpha)  # validated just above; learn re-checks on change
@@ -1300,16 +1349,19 @@ class IGMN:
         The parameter arrays are replaced, never written into, and the cached
         recall terms are patched for the changed components only.
         """
-        prec, log_det, diag = _apply_variance_floor(prec, log_det, self._max_precision, self._max_precision_min)
+        exceeds, total = _guard_summary(prec, log_det, delta_mu, self._max_precision)
+        if exceeds:
+            prec, log_det = _apply_variance_floor(prec, log_det, self._max_precision)
+            total = _guard_summary(prec, log_det, delta_mu, self._max_precision)[1]
         # One scalar test for the common all-finite case (an overflowing sum falls through to the exact test).
-        all_finite = math.isfinite(_SUM(prec, None) + _SUM(log_det, None) + _SUM(delta_mu, None))
+        all_finite = math.isfinite(total)
         if all_finite:
             finite = None
         else:
             finite = np.isfinite(prec).all(axis=(1, 2)) & np.isfinite(log_det) & np.isfinite(delta_mu).all(axis=1)
             all_finite = bool(finite.all())
         if all_finite and self.n_updates_ % self._guard_period == 0:
-            bound = _log_pd_bound(diag, log_det)
+            bound = _pd_bounds(prec, log_det)
             # One reduction for the common case; min() is NaN (so the test fails) if any bound is NaN.
             if not _MIN(bound) >= _LOG_PD_CERTIFICATE:
                 sub = np.flatnonzero(~(bound >= _LOG_PD_CERTIFICATE))

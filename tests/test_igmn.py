@@ -597,16 +597,16 @@ def test_pd_certificate_only_skips_well_conditioned_precisions(log_eig: list[flo
     prec = 0.5 * (prec + prec.T)
     log_det_cov = -(np.sum(log_eig) + 2.0 * np.sum(np.log(scale)))  # exact, not from the matrix
     diag = np.diag(prec)
-    certified = not _uncertified(diag[None], np.array([log_det_cov]))[0]
+    certified = not _uncertified(prec[None], np.array([log_det_cov]))[0]
     unit = prec / np.sqrt(np.outer(diag, diag))
     lam_min = np.linalg.eigvalsh(unit)[0]
     if certified:
         assert lam_min >= 1e-10 * (1 - 1e-6), lam_min
         np.linalg.cholesky(prec)
     # and a matrix with a non-positive diagonal entry is never certified
-    bad = diag.copy()
-    bad[0] = -abs(bad[0])
-    with np.errstate(invalid="ignore"):  # log of the negative entry is the point here
+    for entry in (-abs(diag[0]), 0.0, np.nan):
+        bad = prec.copy()
+        bad[0, 0] = entry
         assert _uncertified(bad[None], np.array([log_det_cov]))[0]
 
 
