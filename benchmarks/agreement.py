@@ -82,12 +82,13 @@ def outputs(name: str, seed: int = 0) -> dict[str, np.ndarray]:
 
 
 def max_relative_difference(old: np.ndarray, new: np.ndarray) -> float:
-    """``max |new - old| / max(1, |old|)`` entrywise; inf when the shapes differ."""
-    if old.shape != new.shape:
+    """``max |new - old| / max(1, |old|)`` entrywise; inf when the shapes or the NaN entries differ."""
+    if old.shape != new.shape or not np.array_equal(np.isnan(old), np.isnan(new)):
         return float("inf")
-    if old.size == 0:
+    seen = ~np.isnan(old)
+    if not seen.any():
         return 0.0
-    return float(np.max(np.abs(new - old) / np.maximum(1.0, np.abs(old))))
+    return float(np.max(np.abs(new[seen] - old[seen]) / np.maximum(1.0, np.abs(old[seen]))))
 
 
 def main() -> None:

@@ -14,6 +14,7 @@ With ``--zoo-run`` the zoo entry trains its whole ``n_timesteps`` beside a refer
 
     python benchmarks/throughput.py                 # 30,000 steps each, 3 rounds
     python benchmarks/throughput.py --zoo-run       # plus the whole zoo run (150,000 steps)
+    python benchmarks/throughput.py --planner --steps 10000   # only IGMNPlanner on MountainCar-v0
 
 Every row is timed right after its own reference run, in rounds, and the median of the per-round ratios
 is printed: the machine's load moves between rows, and a ratio to a reference taken minutes earlier
@@ -37,8 +38,10 @@ import torch as th  # noqa: E402
 import yaml  # noqa: E402
 from stable_baselines3 import DQN, PPO  # noqa: E402
 
-from sb3_qigmn import IGMN, QIGMN  # noqa: E402
-from sb3_qigmn.zoo import DEFAULT_CONFIG  # noqa: E402
+from sb3_qigmn import IGMN, QIGMN, IGMNPlanner  # noqa: E402
+from sb3_qigmn.zoo import DEFAULT_CONFIG, DEFAULT_CONFIGS  # noqa: E402
+
+PLANNER_CONFIG = DEFAULT_CONFIGS["igmn_planner"]
 
 
 def zoo_kwargs(env_id: str) -> dict[str, Any]:
@@ -67,11 +70,19 @@ def learn_calls_per_second(dim: int, n: int = 5000, seed: int = 0) -> float:
     return (n - 1) / (time.perf_counter() - start)
 
 
-def reference(steps: int, seed: int) -> float:
+def reference(steps: int, seed: int, env_id: str = "CartPole-v1") -> float:
     """SB3's off-policy loop with random actions (DQN before its ``learning_starts``)."""
-    return steps_per_second(
-        lambda: DQN("MlpPolicy", "CartPole-v1", seed=seed, device="cpu", learning_starts=10**9), steps
-    )
+    return steps_per_second(lambda: DQN("MlpPolicy", env_id, seed=seed, device="cpu", learning_starts=10**9), steps)
+
+
+def planner_rows(steps: int, seed: int) -> None:
+    """IGMNPlanner on MountainCar-v0 with its zoo entry, against the reference on MountainCar-v0."""
+    entry = yaml.safe_load(PLANNER_CONFIG.read_text())["MountainCar-v0"]
+    kwargs = {k: v for k, v in entry.items() if k not in ("n_timesteps", "policy", "n_envs", "env_kwargs")}
+    ref = reference(steps, seed, "MountainCar-v0")
+    rate = steps_per_second(lambda: IGMNPlanner("MountainCar-v0", seed=seed, **kwargs), steps)
+    print(f"{'MountainCar-v0 reference':<52} {ref:9,.0f} steps/s   1.00x")
+    print(f"{'IGMNPlanner, MountainCar-v0 zoo entry':<52} {rate:9,.0f} steps/s {rate / ref:6.2f}x")
 
 
 def warm_up(seed: int) -> None:
@@ -87,9 +98,13 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rounds", type=int, default=3, help="rounds of every row; the median ratio is printed")
     parser.add_argument("--zoo-run", action="store_true", help="also the zoo entry's whole n_timesteps")
+    parser.add_argument("--planner", action="store_true", help="only IGMNPlanner on MountainCar-v0 (its first --steps)")
     args = parser.parse_args()
     th.set_num_threads(1)
     warm_up(args.seed)
+    if args.planner:
+        planner_rows(args.steps, args.seed)
+        return
     rows: list[tuple[str, Callable[[], float]]] = [
         ("QIGMN, constructor defaults", lambda: steps_per_second(
             lambda: QIGMN("CartPole-v1", seed=args.seed), args.steps)),

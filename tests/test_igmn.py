@@ -626,3 +626,39 @@ def test_partial_updates_of_far_components_keep_cache_and_reference_exact() -> N
     assert fast.v_[-1] == naive.v_[-1]  # ages advance for skipped components too
     np.testing.assert_allclose(fast.precisions_, np.linalg.inv(naive.covariances_), rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(fast.means_, naive.means_, rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("shape", [(4,), (1, 4), (3, 2, 2)])
+def test_all_finite_on_views_and_dtypes(dtype: type, shape: tuple[int, ...]) -> None:
+    """all_finite (a compiled sum, then the exact test) says what np.isfinite(...).all() says, overflow included."""
+    rng = np.random.default_rng(0)
+    for bad in (None, np.nan, np.inf, -np.inf, "overflow"):
+        a = rng.standard_normal(shape).astype(dtype)
+        if bad == "overflow":  # finite entries whose sum overflows: must still count as finite
+            a.flat[:] = np.finfo(dtype).max
+        elif bad is not None:
+            a.flat[-1] = bad
+        view = a.T  # a non-contiguous view takes the same path
+        for arr in (a, view):
+            assert all_finite(arr) == bool(np.isfinite(arr).all())
+            assert all_finite(arr, np.ones(2)) == bool(np.isfinite(arr).all())
+
+
+def test_guard_summary_against_direct_computation() -> None:
+    """The compiled guard pass: the variance floor's test and the finiteness sum, as numpy computes them."""
+    from sb3_qigmn.igmn import _guard_summary
+
+    rng = np.random.default_rng(1)
+    prec = rng.standard_normal((3, 5, 5))
+    prec = prec @ np.swapaxes(prec, 1, 2) + 5 * np.eye(5)
+    log_det, delta_mu = rng.standard_normal(3), rng.standard_normal((3, 5))
+    bound = np.full(5, 1e3)
+    exceeds, total = _guard_summary(prec, log_det, delta_mu, bound)
+    assert not exceeds
+    assert total == pytest.approx(prec.sum() + log_det.sum() + delta_mu.sum(), rel=1e-12)
+    bound[3] = prec[1, 3, 3] * (1 - 1e-12)  # one diagonal entry just above its bound
+    assert _guard_summary(prec, log_det, delta_mu, bound)[0]
+    bad = delta_mu.copy()
+    bad[2, 4] = np.nan
+    assert np.isnan(_guard_summary(prec, log_det, bad, np.full(5, 1e3))[1])
