@@ -425,6 +425,19 @@ def test_model_and_policy_devices_agree(name: str, device: Any) -> None:
 
 
 @both
+def test_set_training_mode_switches_the_policy_and_its_modules(name: str) -> None:
+    """The policy skips the module walk when the mode is unchanged; a change must still reach every module."""
+    model = make(name)
+    child = th.nn.Identity()
+    model.policy.add_module("probe", child)  # a module of the policy, as a user's subclass might add
+    for mode in (True, True, False, False, True):
+        model.policy.set_training_mode(mode)
+        assert model.policy.training is mode and child.training is mode
+    model.learn(20)  # SB3's collect_rollouts puts it in evaluation mode
+    assert model.policy.training is False and child.training is False
+
+
+@both
 @pytest.mark.parametrize("device", ["cuda", "cuda:0", th.device("cuda"), "mps"])
 def test_a_non_cpu_device_is_ignored_with_a_warning(tmp_path: Path, name: str, device: Any) -> None:
     with pytest.warns(UserWarning, match=f"{name} runs in numpy on the CPU: device=.* is ignored"):
