@@ -31,6 +31,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -44,9 +45,9 @@ from sb3_qigmn.zoo import DEFAULT_CONFIG, DEFAULT_CONFIGS  # noqa: E402
 PLANNER_CONFIG = DEFAULT_CONFIGS["igmn_planner"]
 
 
-def zoo_kwargs(env_id: str) -> dict[str, Any]:
-    """QIGMN keyword arguments of the packaged zoo config entry (without the zoo-only keys)."""
-    entry = yaml.safe_load(DEFAULT_CONFIG.read_text())[env_id]
+def zoo_kwargs(env_id: str, config: Path = DEFAULT_CONFIG) -> dict[str, Any]:
+    """Keyword arguments of the packaged zoo config entry (without the zoo-only keys): QIGMN's by default."""
+    entry = yaml.safe_load(config.read_text())[env_id]
     return {k: v for k, v in entry.items() if k not in ("n_timesteps", "policy", "n_envs", "env_kwargs")}
 
 
@@ -77,8 +78,7 @@ def reference(steps: int, seed: int, env_id: str = "CartPole-v1") -> float:
 
 def planner_rows(steps: int, seed: int) -> None:
     """IGMNPlanner on MountainCar-v0 with its zoo entry, against the reference on MountainCar-v0."""
-    entry = yaml.safe_load(PLANNER_CONFIG.read_text())["MountainCar-v0"]
-    kwargs = {k: v for k, v in entry.items() if k not in ("n_timesteps", "policy", "n_envs", "env_kwargs")}
+    kwargs = zoo_kwargs("MountainCar-v0", PLANNER_CONFIG)
     ref = reference(steps, seed, "MountainCar-v0")
     rate = steps_per_second(lambda: IGMNPlanner("MountainCar-v0", seed=seed, **kwargs), steps)
     print(f"{'MountainCar-v0 reference':<52} {ref:9,.0f} steps/s   1.00x")
