@@ -125,6 +125,9 @@ class LIFOReplayBuffer(ReplayBuffer):
     def ready_envs(self) -> np.ndarray:
         """Indices of the envs whose stack is full or whose last transition ended an episode."""
         # Called once per env step, like add(): a Python loop over n_envs beats numpy's per-call cost.
+        if self.n_envs == 1:
+            p = int(self.env_pos[0])
+            return np.array([0] if p > 0 and (p >= self.buffer_size or self.dones[p - 1, 0] > 0) else [], dtype=np.int64)
         ready = [
             i
             for i, p in enumerate(self.env_pos.tolist())

@@ -12,7 +12,17 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    RolloutReturn,
+    Schedule,
+    TrainFreq,
+    TrainFrequencyUnit,
+)
 from stable_baselines3.common.utils import LinearSchedule
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -79,7 +89,8 @@ class StackAlgorithm(OffPolicyAlgorithm):
             batch_size=1,  # unused: every transition is learned once
             tau=1.0,
             gamma=gamma,
-            train_freq=(1, "step"),  # check the stacks after every env step
+            # The stacks are checked after every env step, in _on_step (see collect_rollouts).
+            train_freq=(1, "step"),
             gradient_steps=1,
             action_noise=None,
             replay_buffer_class=LIFOReplayBuffer,
@@ -179,9 +190,38 @@ class StackAlgorithm(OffPolicyAlgorithm):
         return self.exploration_schedule(self._current_progress_remaining)
 
     def _on_step(self) -> None:
-        """Update epsilon from its schedule, as DQN does."""
+        """Update epsilon from its schedule, as DQN does, then learn every stack that is ready.
+
+        SB3 calls this after each env step's transition is stored: learning here is what
+        ``train_freq=(1, "step")`` with one gradient step would do, without a rollout per step.
+        """
         self.exploration_rate = self._current_exploration_rate()
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
+        self.train(gradient_steps=self.gradient_steps, batch_size=self.batch_size)
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """SB3's ``collect_rollouts``, run over the rest of ``learn()``'s budget in one rollout.
+
+        The stacks are learned after every step (:meth:`_on_step`), so a rollout's end marks no
+        learning. One rollout per step cost a tenth of the training time (SB3's per-rollout calls and
+        callbacks) on a model that acts in microseconds; the steps, their order and the model are the
+        same. The budget is counted as SB3 counts it: ``learn(n)`` stops at the first step with
+        ``num_timesteps >= n``.
+        """
+        remaining = -(-(self._total_timesteps - self.num_timesteps) // env.num_envs)  # vec steps, rounded up
+        rollout = TrainFreq(max(1, remaining), TrainFrequencyUnit.STEP)
+        return super().collect_rollouts(
+            env, callback, rollout, replay_buffer, action_noise, learning_starts, log_interval  # type: ignore[arg-type]
+        )
 
     # ------------------------------------------------------ storing, checking
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
@@ -223,7 +263,11 @@ class StackAlgorithm(OffPolicyAlgorithm):
 
     # --------------------------------------------------------------- learning
     def train(self, gradient_steps: int, batch_size: int) -> None:
-        """Learn every stack that is ready (full, or its episode ended), once, then empty it."""
+        """Learn every stack that is ready (full, or its episode ended), once, then empty it.
+
+        Called after every env step (:meth:`_on_step`), and by SB3's loop after each rollout, when
+        no stack is left ready. The arguments are unused: every transition is learned once.
+        """
         for env_idx in self.replay_buffer.ready_envs():
             self._learn_stack(int(env_idx), self.replay_buffer.pop(int(env_idx)))
 

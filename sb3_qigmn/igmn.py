@@ -528,8 +528,8 @@ def _add_conditional_block(
     dd = d[:, :, None] * d[:, None, :]
     inner_inv, inner_log_det = _inv_and_log_det(lam_dd + precisions[:, drop][:, :, drop] * dd)
     p_m_d = precisions[:, :, drop] * d[:, None, :]  # P[:, m] D, shape (K, D, m)
-    correction = np.matmul(np.matmul(p_m_d, inner_inv), np.swapaxes(p_m_d, 1, 2))
-    correction = 0.5 * (correction + np.swapaxes(correction, 1, 2))  # exact symmetry
+    correction = np.matmul(np.matmul(p_m_d, inner_inv), p_m_d.transpose(0, 2, 1))
+    correction = 0.5 * (correction + correction.transpose(0, 2, 1))  # exact symmetry
     return precisions - correction, log_det + inner_log_det - _inv_and_log_det(lam_dd)[1]
 
 
@@ -723,7 +723,7 @@ def _conditional(
     """
     mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
     diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
-    x_t = mu_t[:, None, :] - np.matmul(diff, np.swapaxes(regression, 1, 2))  # (K, n, T)
+    x_t = mu_t[:, None, :] - np.matmul(diff, regression.transpose(0, 2, 1))  # (K, n, T)
     if len(sp) == 1:
         # One component: its posterior is 1 whatever the distance, so the mean is its x_t (exactly: 1 * x).
         if not return_cov:  # acting recalls one state per step: no posterior array needed

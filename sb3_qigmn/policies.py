@@ -129,8 +129,8 @@ class ArrayQPolicy(BasePolicy):
     def set_training_mode(self, mode: bool) -> None:
         """Put the policy in training or evaluation mode (``nn.Module.train``), only when it changes.
 
-        SB3 calls this at every ``collect_rollouts``, which a stack algorithm runs every env step; the
-        module walk costs more than the step's recall. The policy has no layers whose mode matters.
+        SB3 calls this at every rollout; the module walk costs more than a step's recall, so a call that
+        changes nothing returns at once. The policy has no layers whose mode matters.
         """
         if self.training != mode:
             super().set_training_mode(mode)
@@ -212,8 +212,11 @@ class ArrayQPolicy(BasePolicy):
         if isinstance(observation, dict):
             raise TypeError(f"{type(self).__name__} takes array observations, not dicts (see FlattenObservation)")
         obs = np.asarray(observation)
-        # The space is a Box (check_spaces): SB3's Box test directly, without its per-call dispatch table.
-        vectorized = is_vectorized_box_observation(obs, self.observation_space)  # type: ignore[arg-type]
+        # The space is a Box (check_spaces). A batch of observations is answered by its shape; any other
+        # shape goes to SB3's Box test, which also raises its error for a wrong one.
+        vectorized = obs.shape[1:] == self.observation_space.shape or is_vectorized_box_observation(
+            obs, self.observation_space  # type: ignore[arg-type]
+        )
         actions = self.q_values(obs.reshape(-1, self.state_dim)).argmax(axis=1)
         return (actions if vectorized else actions.squeeze(axis=0)), state
 

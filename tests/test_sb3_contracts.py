@@ -524,6 +524,41 @@ def test_a_custom_callbacks_hooks_are_all_called(name: str) -> None:
     assert model.observation_space.contains(recorder.locals["new_obs"][0])
 
 
+class ReadyStacks(BaseCallback):
+    """Records, at each step's callback (before that step's transition is stored), how many stacks are
+    ready but not yet learned, and how many rollouts have started."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.ready: list[int] = []
+        self.rollouts = 0
+
+    def _on_rollout_start(self) -> None:
+        self.rollouts += 1
+
+    def _on_step(self) -> bool:
+        self.ready.append(len(self.model.replay_buffer.ready_envs()))
+        return True
+
+
+@both
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_every_ready_stack_is_learned_before_the_next_action(name: str, n_envs: int) -> None:
+    # The stacks are learned after every env step although one rollout runs the whole budget: a stack
+    # that its episode's end made ready is learned before the next action is chosen.
+    env = make_vec_env(lambda: gym.wrappers.TimeLimit(gym.make(ALGOS[name][1]), 40), n_envs=n_envs, seed=0)
+    model = make(name, env=env)
+    recorder = ReadyStacks()
+    model.learn(201, callback=recorder)
+    assert len(recorder.ready) == -(-201 // n_envs) and max(recorder.ready) == 0
+    assert recorder.rollouts == 1 and len(model.ep_info_buffer) >= 2 * n_envs  # episodes ended mid-rollout
+    assert model._n_updates > 0
+    # learn(n) stops where SB3 stops with train_freq=(1, "step"): the first step with num_timesteps >= n
+    assert model.num_timesteps == n_envs * -(-201 // n_envs)
+    model.learn(10, reset_num_timesteps=False)  # a second call runs to its own budget
+    assert model.num_timesteps == n_envs * -(-201 // n_envs) + n_envs * -(-10 // n_envs)
+
+
 class StopAtOnce(BaseCallback):
     def __init__(self, value: Any) -> None:
         super().__init__()
