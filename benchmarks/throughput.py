@@ -10,10 +10,12 @@ thread (the machine is shared: read the ratios, not the rates). Rows:
 - ``IGMN.learn`` on its own at D=6 and D=64 with one component (calls/s over the reference's steps/s);
 - DQN and PPO with their library defaults, for scale.
 
-With ``--zoo-run`` the zoo entry trains its whole ``n_timesteps`` beside a reference of the same length.
+With ``--zoo-run`` the zoo entry trains its whole ``n_timesteps`` (one ``learn()`` call), with the reference
+run for ``--block`` steps after every ``--block`` steps of it, timed apart.
 
     python benchmarks/throughput.py                 # 30,000 steps each, 3 rounds
     python benchmarks/throughput.py --zoo-run       # plus the whole zoo run (150,000 steps)
+    python benchmarks/throughput.py --zoo-run --rounds 0   # the whole zoo run alone
     python benchmarks/throughput.py --planner --steps 10000   # only IGMNPlanner on MountainCar-v0
 
 Every row is timed right after its own reference run, in rounds, and the median of the per-round ratios
@@ -38,6 +40,7 @@ import numpy as np  # noqa: E402
 import torch as th  # noqa: E402
 import yaml  # noqa: E402
 from stable_baselines3 import DQN, PPO  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
 from sb3_qigmn import IGMN, QIGMN, IGMNPlanner  # noqa: E402
 from sb3_qigmn.zoo import DEFAULT_CONFIG, DEFAULT_CONFIGS  # noqa: E402
@@ -92,12 +95,45 @@ def warm_up(seed: int) -> None:
     learn_calls_per_second(6, n=50)
 
 
+class InterleavedReference(BaseCallback):
+    """Runs the reference loop for ``block`` steps after every ``block`` steps of the model it is given to,
+    and keeps that time apart: the two runs then share the machine's swings over a long run.
+
+    The model under test keeps its one ``learn()`` call (its schedules see the whole budget); only its
+    callback's own cost (one call per step, counted against it) is added.
+    """
+
+    def __init__(self, block: int, seed: int) -> None:
+        super().__init__()
+        self.block = block
+        self.reference = DQN("MlpPolicy", "CartPole-v1", seed=seed, device="cpu", learning_starts=10**9)
+        self.paused = 0.0  # seconds spent in the reference's blocks
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.block == 0:
+            start = time.perf_counter()
+            self.reference.learn(self.block, reset_num_timesteps=False)
+            self.paused += time.perf_counter() - start
+        return True
+
+
+def whole_zoo_run(budget: int, seed: int, block: int) -> tuple[float, float]:
+    """Steps/s of the CartPole-v1 zoo entry over its whole budget and of the reference, interleaved in blocks."""
+    model = QIGMN("CartPole-v1", seed=seed, **zoo_kwargs("CartPole-v1"))
+    interleaved = InterleavedReference(block, seed)
+    start = time.perf_counter()
+    model.learn(budget, callback=interleaved)
+    own = time.perf_counter() - start - interleaved.paused
+    return model.num_timesteps / own, interleaved.reference.num_timesteps / interleaved.paused
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=30_000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rounds", type=int, default=3, help="rounds of every row; the median ratio is printed")
     parser.add_argument("--zoo-run", action="store_true", help="also the zoo entry's whole n_timesteps")
+    parser.add_argument("--block", type=int, default=10_000, help="--zoo-run: steps per interleaved block")
     parser.add_argument("--planner", action="store_true", help="only IGMNPlanner on MountainCar-v0 (its first --steps)")
     args = parser.parse_args()
     th.set_num_threads(1)
@@ -132,16 +168,16 @@ def main() -> None:
             refs.append(ref)
             rates[name].append(rate)
             ratios[name].append(rate / ref)
-    print(f"# {args.rounds} rounds; rates are medians, ratios the median of the per-round ratios (range in brackets)")
-    print(f"{'SB3 off-policy loop, random actions (reference)':<52} {np.median(refs):9,.0f} steps/s   1.00x")
-    for name, _ in rows:
+    if args.rounds > 0:  # --rounds 0 --zoo-run: the whole zoo run alone
+        print(f"# {args.rounds} rounds; rates are medians, ratios the median of the per-round ratios (range in brackets)")
+        print(f"{'SB3 off-policy loop, random actions (reference)':<52} {np.median(refs):9,.0f} steps/s   1.00x")
+    for name, _ in rows if args.rounds > 0 else []:
         unit = "calls/s" if "calls" in name else "steps/s"
         r = ratios[name]
         print(f"{name:<52} {np.median(rates[name]):9,.0f} {unit} {np.median(r):6.2f}x  [{min(r):.2f}-{max(r):.2f}]")
     if args.zoo_run:
         budget = int(yaml.safe_load(DEFAULT_CONFIG.read_text())["CartPole-v1"]["n_timesteps"])
-        zoo = steps_per_second(lambda: QIGMN("CartPole-v1", seed=args.seed, **zoo_kwargs("CartPole-v1")), budget)
-        ref_long = reference(budget, args.seed)
+        zoo, ref_long = whole_zoo_run(budget, args.seed, args.block)
         print(f"{'whole zoo run (' + format(budget, ',') + ' steps), reference':<52} {ref_long:9,.0f} steps/s   1.00x")
         print(f"{'whole zoo run, QIGMN CartPole-v1 zoo entry':<52} {zoo:9,.0f} steps/s {zoo / ref_long:6.2f}x")
 

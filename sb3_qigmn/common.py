@@ -193,11 +193,14 @@ class StackAlgorithm(OffPolicyAlgorithm):
         """Update epsilon from its schedule, as DQN does, then learn every stack that is ready.
 
         SB3 calls this after each env step's transition is stored: learning here is what
-        ``train_freq=(1, "step")`` with one gradient step would do, without a rollout per step.
+        ``train_freq=(1, "step")`` with one gradient step would do, without a rollout per step. The
+        ``train/*`` records are then those of the last step that learned a stack (an episode's end).
         """
         self.exploration_rate = self._current_exploration_rate()
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
-        self.train(gradient_steps=self.gradient_steps, batch_size=self.batch_size)
+        # Most steps leave every stack filling: train() (and its logger records) only when one is ready.
+        if self.replay_buffer.ready_envs().size:
+            self.train(gradient_steps=self.gradient_steps, batch_size=self.batch_size)
 
     def collect_rollouts(
         self,
