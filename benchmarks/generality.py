@@ -7,7 +7,8 @@ LunarLander). Per task and seed, four rows:
 
 - ``qigmn``: ``QIGMN(env)`` with its constructor defaults and nothing else;
 - ``qigmn_off``: the same with learning turned off (the stacks are popped and dropped);
-- ``dqn`` and ``ppo``: rl_zoo3's tuned hyperparameters for the base task.
+- ``dqn`` and ``ppo``: rl_zoo3's tuned hyperparameters for the base task (DQN's epsilon schedule kept in
+  env steps: :func:`config_entry`).
 
 Every run trains 300 episodes (never stopped at the solve) with a step budget of at least what the zoo
 gives the baselines on the base task (the larger of DQN's and PPO's ``n_timesteps``). Scores use the
@@ -22,6 +23,7 @@ the report to ``docs/generality.md`` and ``docs/img/generality_*.png``.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -188,11 +190,43 @@ def step_budget(base: str) -> int:
 
 
 def config_entry(algo: str, task: Task) -> dict[str, Any]:
-    """The zoo config entry of a run: the defaults for QIGMN, the base task's tuned entry for DQN/PPO."""
+    """The zoo config entry of a run: the defaults for QIGMN, the base task's tuned entry for DQN/PPO.
+
+    A baseline whose own ``n_timesteps`` is below the suite's budget keeps its schedules in env steps:
+    SB3 runs ``exploration_fraction`` over the ``total_timesteps`` given to ``learn()``, so DQN's epsilon
+    on Acrobot-v1 (zoo: 0.12 of 1e5 steps) would otherwise decay over 0.12 of 1e6, longer than its 300
+    episodes last. Scaled, epsilon reaches its final value after as many steps as the zoo tuned it for.
+    """
     budget = float(step_budget(task.base))
     if algo in ("qigmn", "qigmn_off"):
         return {"n_timesteps": budget, "policy": "IGMNPolicy"}
-    return {**_zoo_entry(algo, task.base), "n_timesteps": budget}
+    entry = _zoo_entry(algo, task.base)
+    own = float(entry["n_timesteps"])
+    if own < budget:
+        stretched = [k for k, v in entry.items() if isinstance(v, str) and v.startswith("lin_")]
+        if stretched:  # a schedule of the progress: stretching the budget would change it too
+            raise ValueError(f"{algo} on {task.base}: linear schedules {stretched} over a longer budget")
+        if "exploration_fraction" in entry:
+            entry["exploration_fraction"] = float(entry["exploration_fraction"]) * own / budget
+    return {**entry, "n_timesteps": budget}
+
+
+def is_current(record: dict[str, Any]) -> bool:
+    """Whether a record ran with the config :func:`config_entry` gives now (its numbers match).
+
+    The records keep the zoo's hyperparameters as strings; only the numeric ones are compared, so a
+    record from before a change of the protocol (the DQN epsilon schedule above) drops out of the report.
+    """
+    expected = config_entry(record["algo"], BY_ID[record["env"]])
+    saved = record.get("hyperparams", {})
+    for key, value in expected.items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and key in saved:
+            try:
+                if not math.isclose(float(saved[key]), float(value), rel_tol=1e-9):
+                    return False
+            except ValueError:  # a string the zoo keeps as it is (e.g. a schedule)
+                continue
+    return True
 
 
 def run_task(algo: str, env_id: str, seed: int) -> dict[str, Any]:
@@ -398,7 +432,9 @@ def write_report(runs: list[dict[str, Any]], command: str, out: Path) -> str:
         "",
         f"Every run: {EPISODES} training episodes (not stopped at the solve), a step budget of at least the zoo's",
         "for the baselines on the base task. `qigmn`: `QIGMN(env)`, the constructor defaults; `qigmn_off`: the",
-        "same with learning turned off; `dqn`, `ppo`: rl_zoo3's tuned hyperparameters for the base task.",
+        "same with learning turned off; `dqn`, `ppo`: rl_zoo3's tuned hyperparameters for the base task",
+        "(DQN's `exploration_fraction` scaled so that its epsilon reaches its final value after as many steps",
+        "as in the zoo, within the larger budget). A row with fewer than 10 runs was not finished.",
         "Solved and episodes before solve use the base task's threshold (Gym's 100-episode criterion; an",
         "unsolved run is censored at its first window start never reached, `>`). First/last 100: the mean",
         "training return of the first and of the last 100 episodes, averaged over seeds.",
@@ -505,7 +541,7 @@ def main() -> None:
     # The report covers every recorded run of the suite at these seeds, not only this call's tasks and
     # algos: a run that adds one baseline must not rewrite docs/generality.md without the others.
     suite, seeds = {t.env_id for t in TASKS}, set(parse_seeds(args.seeds))
-    runs = [r for r in records.values() if r["env"] in suite and r["seed"] in seeds]
+    runs = [r for r in records.values() if r["env"] in suite and r["seed"] in seeds and is_current(r)]
     if not runs:
         sys.exit("no runs recorded")
     command = "python " + " ".join([os.path.relpath(sys.argv[0], ROOT), *sys.argv[1:]])

@@ -33,3 +33,51 @@ def test_agreement_outputs_are_reproducible() -> None:
     for key in first:
         assert np.array_equal(first[key], second[key], equal_nan=True), key
     assert first["counters"][2] == ROWS - 1  # n_updates_: every row after the first one updates
+
+
+def _zoo_yaml(algo: str, env_id: str) -> dict:
+    import rl_zoo3
+    import yaml
+
+    return yaml.safe_load((Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml").read_text())[env_id]
+
+
+def test_dqn_epsilon_decays_over_the_zoos_steps_within_the_longer_budget() -> None:
+    """The suite's budget (PPO's 1e6 on Acrobot-v1) must not stretch DQN's tuned epsilon schedule."""
+    import generality
+
+    zoo = _zoo_yaml("dqn", "Acrobot-v1")
+    entry = generality.config_entry("dqn", generality.BY_ID["Acrobot-v1"])
+    assert entry["n_timesteps"] == float(_zoo_yaml("ppo", "Acrobot-v1")["n_timesteps"]) > float(zoo["n_timesteps"])
+    decay_steps = entry["exploration_fraction"] * entry["n_timesteps"]
+    assert np.isclose(decay_steps, float(zoo["exploration_fraction"]) * float(zoo["n_timesteps"]))
+
+
+def test_a_baseline_at_its_own_budget_keeps_its_entry() -> None:
+    import generality
+
+    zoo = _zoo_yaml("ppo", "CartPole-v1")
+    entry = generality.config_entry("ppo", generality.BY_ID["CartPole-v1"])
+    assert entry == {**zoo, "n_timesteps": float(zoo["n_timesteps"])}
+
+
+def test_a_linear_schedule_is_not_stretched_silently(monkeypatch) -> None:
+    import generality
+    import pytest
+
+    entries = {"dqn": {"n_timesteps": 1e4, "learning_rate": "lin_1e-3"}, "ppo": {"n_timesteps": 1e5}}
+    monkeypatch.setattr(generality, "_zoo_entry", lambda algo, base: dict(entries[algo]))
+    with pytest.raises(ValueError, match="linear schedules"):
+        generality.config_entry("dqn", generality.BY_ID["CartPole-v1"])
+
+
+def test_a_record_of_the_stretched_schedule_is_not_current() -> None:
+    import generality
+
+    task = generality.BY_ID["Acrobot-v1"]
+    zoo = _zoo_yaml("dqn", "Acrobot-v1")
+    saved = {k: str(v) for k, v in generality.config_entry("dqn", task).items()}
+    record = {"algo": "dqn", "env": "Acrobot-v1", "hyperparams": saved}
+    assert generality.is_current(record)
+    record["hyperparams"] = {**saved, "exploration_fraction": str(zoo["exploration_fraction"])}
+    assert not generality.is_current(record)
