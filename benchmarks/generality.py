@@ -23,6 +23,7 @@ the report to ``docs/generality.md`` and ``docs/img/generality_*.png``.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import sys
@@ -172,12 +173,18 @@ def register_tasks() -> None:
 
 
 # --------------------------------------------------------------------------- runs
-def _zoo_entry(algo: str, base: str) -> dict[str, Any]:
-    """rl_zoo3's tuned entry of ``algo`` for ``base`` (CartPole-v0 borrows CartPole-v1's, as in the benchmark)."""
+@functools.cache
+def _zoo_file(algo: str) -> dict[str, Any]:
+    """rl_zoo3's hyperparameter file of ``algo``, parsed once (the report asks for it per record)."""
     import rl_zoo3
     import yaml
 
-    zoo = yaml.safe_load((Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml").read_text())
+    return yaml.safe_load((Path(rl_zoo3.__file__).parent / "hyperparams" / f"{algo}.yml").read_text())
+
+
+def _zoo_entry(algo: str, base: str) -> dict[str, Any]:
+    """rl_zoo3's tuned entry of ``algo`` for ``base`` (CartPole-v0 borrows CartPole-v1's, as in the benchmark)."""
+    zoo = _zoo_file(algo)
     entry = zoo.get(base) or zoo.get("CartPole-v1" if base == "CartPole-v0" else "")
     if entry is None:
         raise KeyError(f"rl_zoo3 has no {algo} entry for {base}")

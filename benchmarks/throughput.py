@@ -74,9 +74,14 @@ def learn_calls_per_second(dim: int, n: int = 5000, seed: int = 0) -> float:
     return (n - 1) / (time.perf_counter() - start)
 
 
+def reference_model(seed: int, env_id: str = "CartPole-v1") -> DQN:
+    """SB3's off-policy loop with random actions: DQN that never reaches its ``learning_starts``."""
+    return DQN("MlpPolicy", env_id, seed=seed, device="cpu", learning_starts=10**9)
+
+
 def reference(steps: int, seed: int, env_id: str = "CartPole-v1") -> float:
-    """SB3's off-policy loop with random actions (DQN before its ``learning_starts``)."""
-    return steps_per_second(lambda: DQN("MlpPolicy", env_id, seed=seed, device="cpu", learning_starts=10**9), steps)
+    """Steps/s of the reference loop (:func:`reference_model`)."""
+    return steps_per_second(lambda: reference_model(seed, env_id), steps)
 
 
 def planner_rows(steps: int, seed: int) -> None:
@@ -106,7 +111,7 @@ class InterleavedReference(BaseCallback):
     def __init__(self, block: int, seed: int) -> None:
         super().__init__()
         self.block = block
-        self.reference = DQN("MlpPolicy", "CartPole-v1", seed=seed, device="cpu", learning_starts=10**9)
+        self.reference = reference_model(seed)
         self.paused = 0.0  # seconds spent in the reference's blocks
 
     def _on_step(self) -> bool:
@@ -171,10 +176,10 @@ def main() -> None:
     if args.rounds > 0:  # --rounds 0 --zoo-run: the whole zoo run alone
         print(f"# {args.rounds} rounds; rates are medians, ratios the median of the per-round ratios (range in brackets)")
         print(f"{'SB3 off-policy loop, random actions (reference)':<52} {np.median(refs):9,.0f} steps/s   1.00x")
-    for name, _ in rows if args.rounds > 0 else []:
-        unit = "calls/s" if "calls" in name else "steps/s"
-        r = ratios[name]
-        print(f"{name:<52} {np.median(rates[name]):9,.0f} {unit} {np.median(r):6.2f}x  [{min(r):.2f}-{max(r):.2f}]")
+        for name, _ in rows:
+            unit = "calls/s" if "calls" in name else "steps/s"
+            r = ratios[name]
+            print(f"{name:<52} {np.median(rates[name]):9,.0f} {unit} {np.median(r):6.2f}x  [{min(r):.2f}-{max(r):.2f}]")
     if args.zoo_run:
         budget = int(yaml.safe_load(DEFAULT_CONFIG.read_text())["CartPole-v1"]["n_timesteps"])
         zoo, ref_long = whole_zoo_run(budget, args.seed, args.block)

@@ -125,15 +125,13 @@ class LIFOReplayBuffer(ReplayBuffer):
     def ready_envs(self) -> np.ndarray:
         """Indices of the envs whose stack is full or whose last transition ended an episode."""
         # Called once per env step, like add(): a Python loop over n_envs beats numpy's per-call cost.
-        if self.n_envs == 1:
-            p = int(self.env_pos[0])
-            return np.array([0] if p > 0 and (p >= self.buffer_size or self.dones[p - 1, 0] > 0) else [], dtype=np.int64)
-        ready = [
-            i
-            for i, p in enumerate(self.env_pos.tolist())
-            if p > 0 and (p >= self.buffer_size or self.dones[p - 1, i] > 0)
-        ]
-        return np.array(ready, dtype=np.int64)
+        if self.n_envs == 1:  # the common case, without the enumerate and list
+            return np.array([0] if self._is_ready(0, int(self.env_pos[0])) else [], dtype=np.int64)
+        return np.array([i for i, p in enumerate(self.env_pos.tolist()) if self._is_ready(i, p)], dtype=np.int64)
+
+    def _is_ready(self, env_idx: int, p: int) -> bool:
+        """Whether env ``env_idx``'s stack, holding ``p`` transitions, is full or ended its episode."""
+        return p > 0 and (p >= self.buffer_size or self.dones[p - 1, env_idx] > 0)
 
     def pop(self, env_idx: int) -> StackContents:
         """Return env ``env_idx``'s transitions once, in ``order``, and empty its stack."""

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from agreement import ROWS, max_relative_difference, outputs  # noqa: E402
@@ -63,7 +64,6 @@ def test_a_baseline_at_its_own_budget_keeps_its_entry() -> None:
 
 def test_a_linear_schedule_is_not_stretched_silently(monkeypatch) -> None:
     import generality
-    import pytest
 
     entries = {"dqn": {"n_timesteps": 1e4, "learning_rate": "lin_1e-3"}, "ppo": {"n_timesteps": 1e5}}
     monkeypatch.setattr(generality, "_zoo_entry", lambda algo, base: dict(entries[algo]))
