@@ -337,9 +337,10 @@ def aggregates(by_task: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]
 def target_rows(by_task: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str]:
     """The generality issue's targets, task by task, from the recorded rows (a missing row: "not run").
 
-    - solve: where the better baseline (more seeds solved, then the lower median) solves at least half
-      its seeds within the budget, Q-IGMN solves 9 of 10 (the same fraction of its seeds) with a median
-      at most a fifth of that baseline's (an episode-0 solve counts as 1 in the ratio);
+    - solve: where the better baseline (more seeds solved, then the lower median, then the higher
+      last-100) solves at least half its seeds within the budget, Q-IGMN solves 9 of 10 (the same
+      fraction of its seeds) with a median at most a fifth of that baseline's (an episode-0 solve counts
+      as 1 in the ratio);
     - first 100: Q-IGMN's first-100 mean is at least the better baseline's last-100 mean (the higher one);
     - learning counts: ``qigmn_off`` solves fewer seeds, or its median is at least twice Q-IGMN's.
     """
@@ -356,7 +357,12 @@ def target_rows(by_task: dict[str, dict[str, list[dict[str, Any]]]]) -> list[str
             continue
         q_solved, q_median, q_first, _ = _summary(q)
         if baselines:
-            best = min(baselines, key=lambda a: (-baselines[a][0] / baselines[a][4], baselines[a][1]))
+            # A tie on both (0 solved each, median censored alike) goes to the higher last-100, so the
+            # row names the same baseline as the first-100 column rather than whichever was listed first.
+            best = min(
+                baselines,
+                key=lambda a: (-baselines[a][0] / baselines[a][4], baselines[a][1], -baselines[a][3]),
+            )
             b_solved, b_median, _, _, b_n = baselines[best]
             if b_solved * 2 < b_n:
                 solve = f"n/a: no baseline solves half its seeds (the better, {best}: {b_solved}/{b_n})"

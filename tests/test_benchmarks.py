@@ -81,3 +81,25 @@ def test_a_record_of_the_stretched_schedule_is_not_current() -> None:
     assert generality.is_current(record)
     record["hyperparams"] = {**saved, "exploration_fraction": str(zoo["exploration_fraction"])}
     assert not generality.is_current(record)
+
+
+def _record(algo: str, env_id: str, seed: int, returns: list[float], solved_at: int | None) -> dict:
+    return {
+        "algo": algo, "env": env_id, "seed": seed, "returns": returns, "episodes": len(returns), "solved_at": solved_at
+    }  # fmt: skip
+
+
+def test_a_tie_between_baselines_that_solve_nothing_names_the_higher_last_100() -> None:
+    """Both baselines at 0/10 (equal censored medians): the solve column names the one the first-100
+    column compares with, the higher last-100, whichever of the two is listed first."""
+    import generality
+
+    env_id = "MountainCar-v0"
+    rows = {
+        "qigmn": [_record("qigmn", env_id, s, [-200.0] * 300, None) for s in range(10)],
+        "dqn": [_record("dqn", env_id, s, [-195.0] * 300, None) for s in range(10)],
+        "ppo": [_record("ppo", env_id, s, [-150.0] * 300, None) for s in range(10)],
+    }
+    line = next(row for row in generality.target_rows({env_id: rows}) if row.startswith(f"| {env_id} |"))
+    assert "the better, ppo: 0/10" in line
+    assert "against ppo's -150.0" in line
