@@ -13,20 +13,22 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from episodes_to_solve import WINDOW, load_records  # noqa: E402
+from generality import TASKS, register_tasks  # noqa: E402
 
-# The capped tasks: the first-100 target there is near the cap (docs/generality.md).
-CAPS = {
-    "CartPole-v0": 200.0,
-    "CartPole-v1": 500.0,
-    "sb3_qigmn/CartPoleHeavyCart-v1": 500.0,
-    "sb3_qigmn/CartPoleLongPole-v1": 500.0,
-    "sb3_qigmn/CartPoleWeakPush-v1": 500.0,
-}
+
+def capped_tasks() -> dict[str, float]:
+    """The suite's CartPole tasks and their return caps: CartPole pays 1 per step, so the cap is the
+    registered ``max_episode_steps`` (the first-100 target there is near the cap: docs/generality.md)."""
+    register_tasks()
+    return {t.env_id: float(gym.spec(t.env_id).max_episode_steps) for t in TASKS if t.base.startswith("CartPole")}
+
+
 SEEDS = range(100, 110)
 
 
@@ -42,7 +44,7 @@ def main() -> None:
     records = load_records(ROOT / "benchmarks" / "results" / "generality.jsonl")
     print("| task | seed | first-100 | first episode at the cap | lost before it | lost after it |")
     print("|---|---|---|---|---|---|")
-    for env_id, cap in CAPS.items():
+    for env_id, cap in capped_tasks().items():
         before_total = after_total = 0.0
         for seed in SEEDS:
             run = records.get(("qigmn", env_id, seed))
