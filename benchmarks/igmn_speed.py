@@ -60,7 +60,9 @@ def _models(dim: int, k: int, seed: int) -> tuple[IGMN, NaiveIGMN, np.ndarray]:
 
 
 def _cold_recall(model: IGMN, x_in: np.ndarray) -> np.ndarray:
-    model._recall_cache = None  # as after an update: terms recomputed
+    # As after an update, which replaces the parameter arrays: a new means_ array (cheap to copy, unlike the
+    # (K, D, D) precisions) makes both the cached terms and the single-row route's record stale.
+    model.means_ = model.means_.copy()
     return model.recall(x_in)
 
 

@@ -741,6 +741,76 @@ def _conditional(
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
 
+@numba.njit(cache=True)
+def _cho_solve_vectors(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``y_k = (L_k L_k^T)^-1 b_k`` by forward then back substitution, 2 T^2 flops per component, compiled:
+    numpy has no batched triangular solve, and ``np.linalg.solve`` would factorise ``Lam_tt`` a second time.
+
+    Parameters
+    ----------
+    chol : ndarray of shape (K, T, T), lower-triangular Cholesky factors ``L_k``
+    rhs : ndarray of shape (K, T)
+
+    Returns
+    -------
+    y : ndarray of shape (K, T)
+    """
+    n, dim = rhs.shape
+    out = np.empty((n, dim))
+    z = np.empty(dim)
+    for k in range(n):
+        for i in range(dim):  # L z = b
+            acc = rhs[k, i]
+            for j in range(i):
+                acc -= chol[k, i, j] * z[j]
+            z[i] = acc / chol[k, i, i]
+        for i in range(dim - 1, -1, -1):  # L^T y = z
+            acc = z[i]
+            for j in range(i + 1, dim):
+                acc -= chol[k, j, i] * out[k, j]
+            out[k, i] = acc / chol[k, i, i]
+    return out
+
+
+def _row_conditional(
+    x_in: np.ndarray, means: np.ndarray, precisions: np.ndarray, log_det: np.ndarray, sp: np.ndarray
+) -> np.ndarray | None:
+    """Mixture conditional mean of the targets given one row of inputs, without the per-component terms.
+
+    The same Gaussian conditional as :func:`_conditional_terms` + :func:`_conditional`, for one row: per
+    component, ``y = Lam_tt^-1 Lam_ti e`` (one solve against the row, instead of ``Lam_tt^-1`` and the
+    (T, I) regression), the component's mean ``mu_t - y``, its input-marginal distance
+    ``e^T Lam_ii e - (Lam_ti e)^T y`` (the Schur complement applied to ``e`` only) and
+    ``log|Sigma_ii| = log|C| + log|Lam_tt|`` from the Cholesky factor of ``Lam_tt``. About K T^3 / 3 flops
+    against K (3 T^3 + 2 T^2 I) for the terms: the cheaper route for a recall the cache will not serve.
+
+    Parameters
+    ----------
+    x_in : ndarray of shape (I,)
+    means : ndarray of shape (K, D)
+    precisions : ndarray of shape (K, D, D)
+    log_det : ndarray of shape (K,)
+    sp : ndarray of shape (K,)
+
+    Returns
+    -------
+    mean : ndarray of shape (T,), or None when a ``Lam_tt`` block is not numerically positive
+        definite (the caller then takes the terms' route, whose ``inv``/``slogdet`` do not fail).
+    """
+    n_in = len(x_in)
+    try:
+        chol = np.linalg.cholesky(precisions[:, n_in:, n_in:])  # Lam_tt = L L^T
+    except np.linalg.LinAlgError:
+        return None
+    diff = x_in - means[:, :n_in]  # (K, I)
+    lam_ti_e = _matvec(precisions[:, n_in:, :n_in], diff)  # (K, T)
+    y = _cho_solve_vectors(np.ascontiguousarray(chol), lam_ti_e)  # Lam_tt^-1 Lam_ti e
+    d2 = np.maximum(_SUM(diff * _matvec(precisions[:, :n_in, :n_in], diff), 1) - _SUM(lam_ti_e * y, 1), 0.0)
+    log_det_i = log_det + 2.0 * _SUM(np.log(np.diagonal(chol, axis1=1, axis2=2)), 1)
+    post = np.exp(_log_posteriors(d2, log_det_i, n_in, sp))  # (K,)
+    return post @ (means[:, n_in:] - y)
+
+
 def _marginal_from_terms(
     x: np.ndarray, missing: np.ndarray, terms: tuple[np.ndarray, ...], n_in: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -923,6 +993,9 @@ class IGMN:
         self.n_rejected_ = 0
         self.n_repaired_ = 0
         self._recall_cache: tuple | None = None
+        # (n_in, means_, precisions_, log_det_covariances_) of the last recall that took the single-row
+        # route: a second recall on the same parameters builds the cache instead (see recall).
+        self._row_route_params: tuple | None = None
 
     # ------------------------------------------------------------------ checks
     def _check_parameters(self) -> None:
@@ -1477,7 +1550,11 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov)
+            mean = self._row_recall(X[0], int(n_in)) if len(X) == 1 and not return_cov else None
+            if mean is not None:
+                mean, cov = mean[None], None
+            else:
+                mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov)
         if single:
             mean = mean[0]
             cov = cov[0] if cov is not None else None
@@ -1567,6 +1644,24 @@ class IGMN:
         self._recall_cache = (n_in, self.means_, self.precisions_, self.log_det_covariances_, terms)
         return terms
 
+    def _row_recall(self, x_in: np.ndarray, n_in: int) -> np.ndarray | None:
+        """One row's conditional mean by :func:`_row_conditional`, or None to use the cached terms.
+
+        The terms cost about three times the single-row route, and they pay off only when the same
+        parameters serve further recalls (acting: every step of an episode) or the learn that follows
+        (Q-learning's pass, whose update also patches them). So the first recall on new parameters takes
+        the single-row route and the second builds the terms. One component keeps the terms' route
+        always: its mean needs no posterior and the zoo entries' bits stay as they were.
+        """
+        if self.n_components_ < 2 or (self._cache_is_current(self._recall_cache) and self._recall_cache[0] == n_in):
+            return None
+        key = (n_in, self.means_, self.precisions_, self.log_det_covariances_)
+        seen = getattr(self, "_row_route_params", None)  # absent from a pickle of an older version
+        if seen is not None and seen[0] == n_in and all(a is b for a, b in zip(seen[1:], key[1:])):
+            return None  # the second recall on these parameters: the terms will pay off
+        self._row_route_params = key
+        return _row_conditional(x_in, self.means_, self.precisions_, self.log_det_covariances_, self.sp_)
+
     def _cache_is_current(self, cache: tuple | None) -> bool:
         """Whether ``cache`` (the recall cache) was built from the current parameter arrays (by identity)."""
         return (
@@ -1628,6 +1723,7 @@ class IGMN:
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_recall_cache"] = None  # derived data; keeps pickles small and comparable
+        state["_row_route_params"] = None
         state["_masks_cache"] = {}
         return state
 

@@ -178,6 +178,56 @@ def test_recall_several_components_is_posterior_weighted_exact_conditional() -> 
         np.testing.assert_allclose(c, want_cov, rtol=1e-7, atol=1e-10)
 
 
+def _exact_mixture_conditional(naive: NaiveIGMN, row: np.ndarray) -> np.ndarray:
+    """The posterior-weighted Gaussian conditional mean, from the reference's covariances and scipy."""
+    n_in, C, mu = len(row), naive.covariances_, naive.means_
+    dens = np.array([multivariate_normal(mu[k, :n_in], C[k, :n_in, :n_in]).pdf(row) for k in range(len(mu))])
+    post = dens * naive.sp_ / np.sum(dens * naive.sp_)
+    conds = [
+        mu[k, n_in:] + C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], row - mu[k, :n_in])
+        for k in range(len(mu))
+    ]
+    return post @ np.array(conds)
+
+
+@pytest.mark.parametrize("n_in", [1, 3, 4, 5])  # 5, 3, 2 and 1 targets
+def test_one_row_recall_after_an_update_is_the_exact_conditional(n_in: int) -> None:
+    """One row on new parameters takes the single-row route (no cached terms); the next builds the terms."""
+    fast, naive = _twin_models({})
+    for x in _stream(seed=8):
+        fast.learn(x)
+        naive.learn(x)
+    assert fast.n_components_ >= 3
+    rng = np.random.default_rng(3)
+    for row in naive.means_[rng.integers(fast.n_components_, size=4), :n_in] + rng.normal(scale=0.5, size=(4, n_in)):
+        fast.means_ = fast.means_.copy()  # new parameter arrays, as after an update
+        first = fast.recall(row)
+        assert fast._recall_cache is None or fast._recall_cache[1] is not fast.means_  # no terms were built
+        second = fast.recall(row)
+        assert fast._recall_cache[1] is fast.means_  # the second recall on the same parameters built them
+        want = _exact_mixture_conditional(naive, row)
+        np.testing.assert_allclose(first, want, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(second, want, rtol=1e-8, atol=1e-10)
+
+
+def test_one_row_recall_falls_back_to_the_terms_when_the_target_block_fails_cholesky(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    fast, naive = _twin_models({})
+    for x in _stream(seed=8):
+        fast.learn(x)
+        naive.learn(x)
+    row = naive.means_[0, :4] + 0.1
+
+    def failing_cholesky(a: np.ndarray) -> np.ndarray:
+        raise np.linalg.LinAlgError("not positive definite")
+
+    monkeypatch.setattr(np.linalg, "cholesky", failing_cholesky)
+    fast.means_ = fast.means_.copy()
+    np.testing.assert_allclose(fast.recall(row), _exact_mixture_conditional(naive, row), rtol=1e-8, atol=1e-10)
+    assert fast._recall_cache[1] is fast.means_  # the fallback built the terms
+
+
 @pytest.mark.parametrize("with_nan", [False, True])
 def test_posteriors_match_scipy_multivariate_normal(with_nan: bool) -> None:
     fast, naive = _twin_models({})
