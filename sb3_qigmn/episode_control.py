@@ -237,16 +237,30 @@ class RandomPrior:
     IGMN learns the residual. A fresh IGMN recalls the same Q for every action (its greedy policy repeats
     one action); with the prior each new model starts as a different random linear policy.
 
+    The draws come in antithetic pairs by default: a new model after a fresh draw ``W`` takes ``-W``,
+    whose greedy action is the one ``W`` likes least. A linear policy that fails often fails by acting
+    against the task (it pushes the cart the way the pole falls, it brakes the swing it should pump),
+    and its negation then acts with it. Measured on tuning variants and seeds (docs/research/tuning.md,
+    "Antithetic prior draws"): the CartPole strong push's first-100 return 441 against 412 over 16
+    seeds, every seed solved either way; the short pole 13/16 solved against 11/16; Acrobot's light arm
+    6/24 against 4/24, first-100 about the same.
+
     :param scale: std of the prior's weights, > 0.
     :param features: indices into the flattened observation that the prior reads; ``W``'s other columns
         are zero (drawn, then zeroed, so the chosen columns get the draws of the full prior). None: all.
+    :param antithetic: every second draw is the negation of the one before it (above); False: every draw
+        is fresh.
     """
 
-    def __init__(self, scale: float, features: Sequence[int] | None = None) -> None:
+    def __init__(self, scale: float, features: Sequence[int] | None = None, antithetic: bool = True) -> None:
         self.scale = scale
         self.features = None if features is None else tuple(features)
+        self.antithetic = antithetic
+        self._pending: np.ndarray | None = None  # -W of the last fresh draw, for the next model
         if not (is_finite_real(scale) and scale > 0.0):
             raise ValueError(f"invalid RandomPrior argument scale={scale!r}: a finite number > 0")
+        if not isinstance(antithetic, (bool, np.bool_)):
+            raise ValueError(f"invalid RandomPrior argument antithetic={antithetic!r}: True or False")
         if self.features is not None and not (
             self.features
             and all(isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= 0 for i in self.features)
@@ -264,16 +278,22 @@ class RandomPrior:
             )
 
     def draw(self, n_actions: int, state_dim: int) -> np.ndarray:
-        """``W``, shape (n_actions, state_dim), from numpy's global generator (which SB3 seeds)."""
+        """``W``, shape (n_actions, state_dim): from numpy's global generator (which SB3 seeds), or with
+        ``antithetic`` every second time the negation of the draw before."""
+        pending = getattr(self, "_pending", None)  # absent from a RandomPrior pickled by an older version
+        if pending is not None and pending.shape == (n_actions, state_dim):
+            self._pending = None
+            return pending
         weights = np.random.standard_normal((n_actions, state_dim)) * self.scale
         if self.features is not None:
             unread = np.ones(state_dim, dtype=bool)
             unread[list(self.features)] = False  # a tuple would index dims, not entries
             weights[:, unread] = 0.0
+        self._pending = -weights if getattr(self, "antithetic", False) else None
         return weights
 
     def __repr__(self) -> str:
-        return f"RandomPrior(scale={self.scale}, features={self.features})"
+        return f"RandomPrior(scale={self.scale}, features={self.features}, antithetic={self.antithetic})"
 
 
 def _from_dict(value: Any, cls: type, name: str) -> Any:

@@ -106,8 +106,9 @@ class QIGMN(StackAlgorithm):
         :meth:`EpisodeControl.default` at the env's ``spec.reward_threshold`` (an adaptive threshold when
         the env publishes none). None: off (learn on every episode).
     :param prior: a :class:`~sb3_qigmn.episode_control.RandomPrior` or the dict of its arguments
-        (``scale``, ``features``): each new model starts as a random linear policy (the default, scale 10:
-        the search over models that the default episode control runs needs models that differ). None: off.
+        (``scale``, ``features``, ``antithetic``): each new model starts as a random linear policy (the
+        default, scale 10: the search over models that the default episode control runs needs models that
+        differ; drawn in antithetic pairs ``W``, ``-W``). None: off.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``missing_covariance``, default here
         ``"keep"``; ``min_shrink``, ``variance_floor``, ``v_min``/``sp_min``). Keys that QIGMN derives
         from its own arguments raise a ValueError.

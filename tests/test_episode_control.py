@@ -404,6 +404,33 @@ def test_prior_draws_from_numpys_global_generator() -> None:
     assert not np.array_equal(RandomPrior(2.5).draw(3, 6), RandomPrior(2.5).draw(3, 6))  # a new draw each time
 
 
+def test_antithetic_prior_draws_each_fresh_draw_then_its_negation() -> None:
+    np.random.seed(3)
+    prior = RandomPrior(2.0)
+    draws = [prior.draw(2, 4) for _ in range(5)]
+    np.random.seed(3)
+    fresh = [np.random.standard_normal((2, 4)) * 2.0 for _ in range(3)]  # only the fresh draws use the generator
+    for got, want in zip(draws, [fresh[0], -fresh[0], fresh[1], -fresh[1], fresh[2]]):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_prior_without_antithetic_draws_fresh_every_time() -> None:
+    np.random.seed(3)
+    prior = RandomPrior(2.0, antithetic=False)
+    draws = [prior.draw(2, 4) for _ in range(3)]
+    np.random.seed(3)
+    for got in draws:
+        np.testing.assert_array_equal(got, np.random.standard_normal((2, 4)) * 2.0)
+
+
+def test_antithetic_prior_negates_only_the_read_columns() -> None:
+    prior = RandomPrior(3.0, features=[1])
+    first, second = prior.draw(3, 4), prior.draw(3, 4)
+    np.testing.assert_array_equal(second, -first)
+    np.testing.assert_array_equal(second[:, [0, 2, 3]], 0.0)
+    assert np.all(second[:, 1] != 0)
+
+
 @pytest.mark.parametrize("features", [[1, 4], (4, 1), [5], [0, 1, 2, 3, 4, 5]])
 def test_prior_features_zero_the_unread_columns_and_keep_the_full_draws(features: Any) -> None:
     np.random.seed(7)
@@ -441,6 +468,8 @@ def test_prior_keeps_its_arguments() -> None:
         ({"scale": 1.0, "features": [1.0]}, r"features=\[1.0\]"),
         ({"scale": 1.0, "features": [True]}, r"features=\[True\]"),
         ({"scale": 1.0, "features": ["a"]}, r"features=\['a'\]"),
+        ({"scale": 1.0, "antithetic": 1}, r"antithetic=1: True or False"),
+        ({"scale": 1.0, "antithetic": "yes"}, r"antithetic='yes'"),
     ],
 )
 def test_prior_bad_arguments_name_themselves(kwargs: dict[str, Any], match: str) -> None:
