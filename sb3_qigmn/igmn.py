@@ -1550,7 +1550,9 @@ class IGMN:
             mean = np.broadcast_to(self._mean_ini[n_in:], (len(X), self.dim - n_in)).copy()
             cov = np.broadcast_to(np.diag(self._sigma2[n_in:]), (len(X), self.dim - n_in, self.dim - n_in)).copy()
         else:
-            mean = self._row_recall(X[0], int(n_in)) if len(X) == 1 and not return_cov else None
+            # One component (every zoo entry, the defaults) skips the single-row route's checks altogether.
+            many = self.n_components_ > 1 and len(X) == 1 and not return_cov
+            mean = self._row_recall(X[0], int(n_in)) if many else None
             if mean is not None:
                 mean, cov = mean[None], None
             else:
@@ -1650,10 +1652,11 @@ class IGMN:
         The terms cost about three times the single-row route, and they pay off only when the same
         parameters serve further recalls (acting: every step of an episode) or the learn that follows
         (Q-learning's pass, whose update also patches them). So the first recall on new parameters takes
-        the single-row route and the second builds the terms. One component keeps the terms' route
-        always: its mean needs no posterior and the zoo entries' bits stay as they were.
+        the single-row route and the second builds the terms. Called with several components only
+        (``recall`` keeps one component on the terms' route: its mean needs no posterior, and the zoo
+        entries' bits stay as they were).
         """
-        if self.n_components_ < 2 or (self._cache_is_current(self._recall_cache) and self._recall_cache[0] == n_in):
+        if self._cache_is_current(self._recall_cache) and self._recall_cache[0] == n_in:
             return None
         key = (n_in, self.means_, self.precisions_, self.log_det_covariances_)
         seen = getattr(self, "_row_route_params", None)  # absent from a pickle of an older version
