@@ -2,7 +2,7 @@
 # Each entry lists only what differs from QIGMN's constructor defaults (docs/qigmn.md), tuned on seeds
 # disjoint from the reported ones; docs/research/tuning.md has every sweep.
 CartPole-v1:
-  # Differs from the defaults: Q bounds [0, 100] set from the start and a thaw below a return of 400 (tuning.md, CartPole sweeps: 40/40 solved at median 3 on seeds 1319-1358)
+  # Differs from the defaults: Q bounds [0, 100] set from the start and a thaw below a return of 400 (tuning.md, CartPole sweeps: 40/40 solved at median 3 on seeds 1319-1358); blind prior draws (tuning.md, "The search over priors": median episodes before solve 2.5 against 4.5 with antithetic pairs on seeds 2129-2144)
   n_timesteps: !!float 1.5e5
   policy: IGMNPolicy
   q_init: 100.0
@@ -12,9 +12,12 @@ CartPole-v1:
     freeze_window: 1
     unfreeze_threshold: 400.0
     restart_episodes: 1
+  prior:
+    scale: 10.0
+    antithetic: false
 
 CartPole-v0:
-  # Differs from the defaults: the CartPole-v1 entry at CartPole-v0's threshold, with a stack of its episode length (200)
+  # Differs from the defaults: the CartPole-v1 entry (blind prior draws included) at CartPole-v0's threshold, with a stack of its episode length (200)
   n_timesteps: !!float 6e4
   policy: IGMNPolicy
   buffer_size: 200
@@ -25,6 +28,9 @@ CartPole-v0:
     freeze_window: 1
     unfreeze_threshold: 170.0
     restart_episodes: 1
+  prior:
+    scale: 10.0
+    antithetic: false
 
 Acrobot-v1:
   # Differs from the defaults: a prior on the first joint's velocity alone (features [4], scale 30), the paper's separate Q rate and LIFO pass, imputation and its own thaw (tuning.md, Acrobot-v1 sweeps: 60/60 solved, median 0, on seeds 1959-2018)
