@@ -241,7 +241,7 @@ class RandomPrior:
     whose greedy action is the one ``W`` likes least. A linear policy that fails often fails by acting
     against the task (it pushes the cart the way the pole falls, it brakes the swing it should pump),
     and its negation then acts with it. Measured on tuning variants and seeds (docs/research/tuning.md,
-    "Antithetic prior draws"): the CartPole strong push's first-100 return 441 against 412 over 16
+    "The search over priors"): the CartPole strong push's first-100 return 441 against 412 over 16
     seeds, every seed solved either way; the short pole 13/16 solved against 11/16; Acrobot's light arm
     6/24 against 4/24, first-100 about the same.
 
