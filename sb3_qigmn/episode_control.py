@@ -280,7 +280,7 @@ class RandomPrior:
     def draw(self, n_actions: int, state_dim: int) -> np.ndarray:
         """``W``, shape (n_actions, state_dim): from numpy's global generator (which SB3 seeds), or with
         ``antithetic`` every second time the negation of the draw before."""
-        pending = getattr(self, "_pending", None)  # absent from a RandomPrior pickled by an older version
+        pending = self._pending
         if pending is not None and pending.shape == (n_actions, state_dim):
             self._pending = None
             return pending
@@ -289,8 +289,12 @@ class RandomPrior:
             unread = np.ones(state_dim, dtype=bool)
             unread[list(self.features)] = False  # a tuple would index dims, not entries
             weights[:, unread] = 0.0
-        self._pending = -weights if getattr(self, "antithetic", False) else None
+        self._pending = -weights if self.antithetic else None
         return weights
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # A RandomPrior pickled (saved with a QIGMN) by a version before antithetic draws kept drawing blind.
+        self.__dict__.update({"antithetic": False, "_pending": None, **state})
 
     def __repr__(self) -> str:
         return f"RandomPrior(scale={self.scale}, features={self.features}, antithetic={self.antithetic})"

@@ -1640,7 +1640,7 @@ class IGMN:
         The fitted attributes are therefore read-only to users.
         """
         cached = self._recall_cache
-        if self._cache_is_current(cached) and cached[0] == n_in:
+        if self._cache_is_current(cached, n_in):
             return cached[4]
         terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, n_in)
         self._recall_cache = (n_in, self.means_, self.precisions_, self.log_det_covariances_, terms)
@@ -1656,19 +1656,20 @@ class IGMN:
         (``recall`` keeps one component on the terms' route: its mean needs no posterior, and the zoo
         entries' bits stay as they were).
         """
-        if self._cache_is_current(self._recall_cache) and self._recall_cache[0] == n_in:
+        if self._cache_is_current(self._recall_cache, n_in):
             return None
-        key = (n_in, self.means_, self.precisions_, self.log_det_covariances_)
-        seen = getattr(self, "_row_route_params", None)  # absent from a pickle of an older version
-        if seen is not None and seen[0] == n_in and all(a is b for a, b in zip(seen[1:], key[1:])):
+        if self._cache_is_current(self._row_route_params, n_in):
             return None  # the second recall on these parameters: the terms will pay off
-        self._row_route_params = key
+        self._row_route_params = (n_in, self.means_, self.precisions_, self.log_det_covariances_)
         return _row_conditional(x_in, self.means_, self.precisions_, self.log_det_covariances_, self.sp_)
 
-    def _cache_is_current(self, cache: tuple | None) -> bool:
-        """Whether ``cache`` (the recall cache) was built from the current parameter arrays (by identity)."""
+    def _cache_is_current(self, cache: tuple | None, n_in: int | None = None) -> bool:
+        """Whether ``cache`` (the recall cache, or the single-row route's record: both start with
+        ``(n_in, means_, precisions_, log_det_covariances_)``) was built from the current parameter arrays
+        (by identity), and for inputs ``[:n_in]`` when ``n_in`` is given."""
         return (
             cache is not None
+            and (n_in is None or cache[0] == n_in)
             and cache[1] is self.means_
             and cache[2] is self.precisions_
             and cache[3] is self.log_det_covariances_
@@ -1729,6 +1730,10 @@ class IGMN:
         state["_row_route_params"] = None
         state["_masks_cache"] = {}
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.__dict__.setdefault("_row_route_params", None)  # a pickle of an older version has none
 
     def __repr__(self) -> str:
         return f"IGMN(dim={self.dim}, beta={self.beta}, n_components={self.n_components_})"

@@ -431,6 +431,17 @@ def test_antithetic_prior_negates_only_the_read_columns() -> None:
     assert np.all(second[:, 1] != 0)
 
 
+def test_a_prior_pickled_before_antithetic_draws_keeps_drawing_blind() -> None:
+    old = RandomPrior.__new__(RandomPrior)
+    old.__setstate__({"scale": 2.0, "features": None})  # the attributes of the older version
+    assert old.antithetic is False
+    np.random.seed(3)
+    draws = [old.draw(2, 4) for _ in range(2)]
+    np.random.seed(3)
+    for got in draws:
+        np.testing.assert_array_equal(got, np.random.standard_normal((2, 4)) * 2.0)
+
+
 @pytest.mark.parametrize("features", [[1, 4], (4, 1), [5], [0, 1, 2, 3, 4, 5]])
 def test_prior_features_zero_the_unread_columns_and_keep_the_full_draws(features: Any) -> None:
     np.random.seed(7)

@@ -149,6 +149,19 @@ def test_recall_one_component_is_the_exact_gaussian_conditional() -> None:
         np.testing.assert_allclose(cov, np.broadcast_to(want_cov, cov.shape), rtol=1e-8, atol=1e-10)
 
 
+def _exact_posteriors_and_conditionals(naive: NaiveIGMN, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Posteriors from the input marginal (scipy) and each component's conditional mean of the targets,
+    (K,) and (K, T), from the reference's covariances, for inputs ``row`` (the first ``len(row)`` dims)."""
+    n_in, C, mu = len(row), naive.covariances_, naive.means_
+    dens = np.array([multivariate_normal(mu[k, :n_in], C[k, :n_in, :n_in]).pdf(row) for k in range(len(mu))])
+    post = dens * naive.sp_ / np.sum(dens * naive.sp_)
+    conds = np.array([
+        mu[k, n_in:] + C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], row - mu[k, :n_in])
+        for k in range(len(mu))
+    ])
+    return post, conds
+
+
 def test_recall_several_components_is_posterior_weighted_exact_conditional() -> None:
     fast, naive = _twin_models({})
     for x in _stream(seed=5):
@@ -159,15 +172,9 @@ def test_recall_several_components_is_posterior_weighted_exact_conditional() -> 
     rng = np.random.default_rng(2)
     X = naive.means_[rng.integers(K, size=5), :n_in] + rng.normal(scale=0.5, size=(5, n_in))
     mean, cov = fast.recall(X, n_inputs=n_in, return_cov=True)
-    C, mu, prior = naive.covariances_, naive.means_, naive.sp_ / naive.sp_.sum()
+    C = naive.covariances_
     for row, m, c in zip(X, mean, cov):
-        # posteriors from the input marginal, by scipy
-        dens = np.array([multivariate_normal(mu[k, :n_in], C[k, :n_in, :n_in]).pdf(row) for k in range(K)])
-        post = dens * prior / np.sum(dens * prior)
-        conds = [
-            mu[k, n_in:] + C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], row - mu[k, :n_in])
-            for k in range(K)
-        ]
+        post, conds = _exact_posteriors_and_conditionals(naive, row)
         covs = [
             C[k, n_in:, n_in:] - C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], C[k, :n_in, n_in:])
             for k in range(K)
@@ -180,14 +187,8 @@ def test_recall_several_components_is_posterior_weighted_exact_conditional() -> 
 
 def _exact_mixture_conditional(naive: NaiveIGMN, row: np.ndarray) -> np.ndarray:
     """The posterior-weighted Gaussian conditional mean, from the reference's covariances and scipy."""
-    n_in, C, mu = len(row), naive.covariances_, naive.means_
-    dens = np.array([multivariate_normal(mu[k, :n_in], C[k, :n_in, :n_in]).pdf(row) for k in range(len(mu))])
-    post = dens * naive.sp_ / np.sum(dens * naive.sp_)
-    conds = [
-        mu[k, n_in:] + C[k, n_in:, :n_in] @ np.linalg.solve(C[k, :n_in, :n_in], row - mu[k, :n_in])
-        for k in range(len(mu))
-    ]
-    return post @ np.array(conds)
+    post, conds = _exact_posteriors_and_conditionals(naive, row)
+    return post @ conds
 
 
 @pytest.mark.parametrize("n_in", [1, 3, 4, 5])  # 5, 3, 2 and 1 targets
@@ -208,6 +209,20 @@ def test_one_row_recall_after_an_update_is_the_exact_conditional(n_in: int) -> N
         want = _exact_mixture_conditional(naive, row)
         np.testing.assert_allclose(first, want, rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(second, want, rtol=1e-8, atol=1e-10)
+
+
+def test_a_pickle_without_the_single_row_record_loads_and_recalls() -> None:
+    """An IGMN pickled before the single-row route has no ``_row_route_params``; it loads and recalls."""
+    fast, naive = _twin_models({})
+    for x in _stream(seed=8):
+        fast.learn(x)
+        naive.learn(x)
+    state = fast.__getstate__()
+    del state["_row_route_params"]
+    old = IGMN.__new__(IGMN)
+    old.__setstate__(state)
+    row = naive.means_[0, :4] + 0.1
+    np.testing.assert_allclose(old.recall(row), _exact_mixture_conditional(naive, row), rtol=1e-8, atol=1e-10)
 
 
 def test_one_row_recall_falls_back_to_the_terms_when_the_target_block_fails_cholesky(
