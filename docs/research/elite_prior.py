@@ -8,7 +8,11 @@ tried, at least two), per weight: the elite mean, and the elite std widened by a
 ``floor * scale`` so that the search never collapses. Ranks only: no return scale enters.
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class elite_prior.ElitePriorQIGMN \\
-        --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2095-2102 --max-episodes 300 --full '{}'
+        --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2095-2102 --max-episodes 300 --full \\
+        -- '{"prior": {"scale": 10.0, "antithetic": false}}'
+
+The blind draws it starts from were the defaults' when it was run; since the defaults draw antithetic
+pairs, the config above asks for blind draws to reproduce tuning.md's rows.
 """
 
 from __future__ import annotations

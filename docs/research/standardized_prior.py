@@ -8,7 +8,11 @@ each new model at its draw, so a model's policy does not drift). Before any stat
 default prior.
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class standardized_prior.StandardizedPriorQIGMN \\
-        --env sb3_qigmn_tune/CartPoleStrongPush-v1 --seeds 2103-2110 --max-episodes 300 --full '{}'
+        --env sb3_qigmn_tune/CartPoleStrongPush-v1 --seeds 2103-2110 --max-episodes 300 --full \\
+        -- '{"prior": {"scale": 10.0, "antithetic": false}}'
+
+The draws it rescales were the defaults' blind draws when it was run; since the defaults draw
+antithetic pairs, the config above asks for blind draws to reproduce tuning.md's rows.
 """
 
 from __future__ import annotations
