@@ -143,6 +143,10 @@ TUNING_TASKS: tuple[Task, ...] = (
         _physics("Acrobot-v1", LINK_MASS_2=0.8), 500, publishes_threshold=False,
     ),
     Task(
+        "sb3_qigmn_tune/AcrobotHeavyLink-v1", "Acrobot-v1", -100.0, "second link 1.2 heavy",
+        _physics("Acrobot-v1", LINK_MASS_2=1.2), 500,
+    ),
+    Task(
         "sb3_qigmn_tune/LunarLanderWind-v3", "LunarLander-v3", 200.0, "wind (power 5)",
         None, 1000, kwargs={"enable_wind": True, "wind_power": 5.0},
     ),

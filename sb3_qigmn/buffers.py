@@ -129,6 +129,12 @@ class LIFOReplayBuffer(ReplayBuffer):
             return np.array([0] if self._is_ready(0, int(self.env_pos[0])) else [], dtype=np.int64)
         return np.array([i for i, p in enumerate(self.env_pos.tolist()) if self._is_ready(i, p)], dtype=np.int64)
 
+    def any_ready(self) -> bool:
+        """Whether some env's stack is ready (``ready_envs().size > 0``, without building the array)."""
+        if self.n_envs == 1:
+            return self._is_ready(0, int(self.env_pos[0]))
+        return any(self._is_ready(i, p) for i, p in enumerate(self.env_pos.tolist()))
+
     def _is_ready(self, env_idx: int, p: int) -> bool:
         """Whether env ``env_idx``'s stack, holding ``p`` transitions, is full or ended its episode."""
         return p > 0 and (p >= self.buffer_size or self.dones[p - 1, env_idx] > 0)

@@ -199,7 +199,7 @@ class StackAlgorithm(OffPolicyAlgorithm):
         self.exploration_rate = self._current_exploration_rate()
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
         # Most steps leave every stack filling: train() (and its logger records) only when one is ready.
-        if self.replay_buffer.ready_envs().size:
+        if self.replay_buffer.any_ready():
             self.train(gradient_steps=self.gradient_steps, batch_size=self.batch_size)
 
     def collect_rollouts(

@@ -722,13 +722,15 @@ def _conditional(
         Law of total covariance over components.
     """
     mu_i, mu_t, prec_i, log_det_i, regression, cond_cov = terms
+    if len(sp) == 1 and not return_cov:
+        # One component: its posterior is 1 whatever the distance, so the mean is its own conditional mean.
+        # Acting recalls one state per step: np.dot's 2-D product is the stacked matmul's BLAS call (the
+        # same bits, checked in the tests) without its (K, n, .) broadcasts, and half a recall's time.
+        return mu_t - np.dot(x_in - mu_i, regression[0].T), None
     diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
     x_t = mu_t[:, None, :] - np.matmul(diff, regression.transpose(0, 2, 1))  # (K, n, T)
     if len(sp) == 1:
-        # One component: its posterior is 1 whatever the distance, so the mean is its x_t (exactly: 1 * x).
-        if not return_cov:  # acting recalls one state per step: no posterior array needed
-            return x_t[0], None
-        post = np.ones((1, len(x_in)))
+        post = np.ones((1, len(x_in)))  # one component: its posterior is 1 whatever the distance
         mean = x_t[0]
     else:
         d2 = np.maximum(_SUM(np.matmul(diff, prec_i) * diff, 2), 0.0)  # (K, n)

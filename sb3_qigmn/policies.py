@@ -273,7 +273,7 @@ class IGMNPolicy(ArrayQPolicy):
             raise RuntimeError("IGMNPolicy has no estimator attached: build it with QIGMN, or load a saved policy")
         q = self.igmn.recall(states, self.state_dim, check_input=False)
         if self.prior_weights is not None:
-            q = q + self.prior_values(states)
+            q += self.prior_values(states)  # recall's result is a new array, so adding in place is safe
         return q  # type: ignore[return-value]
 
     def prior_values(self, states: np.ndarray) -> np.ndarray:
@@ -283,4 +283,5 @@ class IGMNPolicy(ArrayQPolicy):
         :return: array of shape (n, n_actions)
         """
         assert self.prior_weights is not None
-        return states @ self.prior_weights.T
+        # np.dot: the same BLAS product as ``@`` (bit for bit), with less of numpy's dispatch per call.
+        return np.dot(states, self.prior_weights.T)

@@ -147,6 +147,10 @@ def test_recall_one_component_is_the_exact_gaussian_conditional() -> None:
         want_cov = C[n_in:, n_in:] - gain @ C[:n_in, n_in:]
         np.testing.assert_allclose(mean, want_mean, rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(cov, np.broadcast_to(want_cov, cov.shape), rtol=1e-8, atol=1e-10)
+        # Without the covariance, one component takes a 2-D product (acting's route): the same conditional,
+        # bit for bit the stacked route's (the zoo entries' training returns depend on those bits).
+        assert np.array_equal(fast.recall(X), mean)
+        assert np.array_equal(fast.recall(X[0]), mean[0])
 
 
 def _exact_posteriors_and_conditionals(naive: NaiveIGMN, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

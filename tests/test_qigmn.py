@@ -1072,7 +1072,8 @@ def test_buffer_refuses_to_overflow_and_is_never_sampled() -> None:
         buf.add(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), np.zeros(1), np.zeros(1), [{}])
     with pytest.raises(NotImplementedError):
         buf.sample(1)
-    assert list(buf.ready_envs()) == [0] and buf.pop(0).rewards.shape == (2,) and buf.size() == 0
+    assert list(buf.ready_envs()) == [0] and buf.any_ready()
+    assert buf.pop(0).rewards.shape == (2,) and buf.size() == 0 and not buf.any_ready()
 
 
 def test_buffer_keeps_one_stack_per_env() -> None:
@@ -1084,8 +1085,9 @@ def test_buffer_keeps_one_stack_per_env() -> None:
         buf.add(o, o + 1, np.array([0, 1]), np.array(obs), np.array(done), [{}, {}])
 
     push([0, 10], [False, False])
+    assert not buf.any_ready()
     push([1, 11], [False, True])  # env 1's episode ends
-    assert buf.ready_envs().tolist() == [1] and buf.pos == 2 and not buf.full
+    assert buf.ready_envs().tolist() == [1] and buf.any_ready() and buf.pos == 2 and not buf.full
     assert buf.pop(1).observations[:, 0].tolist() == [11, 10]  # newest first
     push([2, 20], [False, False])
     assert buf.env_pos.tolist() == [3, 1] and buf.ready_envs().tolist() == [0] and buf.pos == 3 and not buf.full
