@@ -147,6 +147,10 @@ TUNING_TASKS: tuple[Task, ...] = (
         _physics("Acrobot-v1", LINK_MASS_2=1.2), 500,
     ),
     Task(
+        "sb3_qigmn_tune/MountainCarStrongEngine-v0", "MountainCar-v0", -110.0, "engine force 0.0011",
+        _physics("MountainCar-v0", force=0.0011), 200,
+    ),
+    Task(
         "sb3_qigmn_tune/LunarLanderWind-v3", "LunarLander-v3", 200.0, "wind (power 5)",
         None, 1000, kwargs={"enable_wind": True, "wind_power": 5.0},
     ),

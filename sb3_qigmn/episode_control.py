@@ -63,6 +63,13 @@ class EpisodeControl:
         discards its estimator and builds a new one (a frozen episode resets the count). None: never.
     :param restart_learns_episode: whether the new model learns the stacks under way (the episode that
         ended the old model) before it acts; False drops them, so a new model plays its prior alone.
+    :param cut_lost_tries: on a task that pays costs (every reward seen <= 0), a try whose return has
+        fallen below ``freeze_threshold`` < 0 cannot reach it with rewards like those seen: the algorithm then
+        starts a new model at once, mid-episode (:meth:`cut_try`), and judges each model on the return of
+        its own try (the episode's return less what it had earned before the model began). A try cut
+        short by the time limit after it began mid-episode is not judged: its model plays the next
+        episode whole. Needs ``restart_episodes=1`` (a lost try ends its model). False: every try is
+        a whole episode.
     """
 
     def __init__(
@@ -74,6 +81,7 @@ class EpisodeControl:
         span_tolerance: float | None = None,
         restart_episodes: int | None = None,
         restart_learns_episode: bool = True,
+        cut_lost_tries: bool = False,
     ) -> None:
         self.freeze_threshold = float(freeze_threshold) if is_finite_real(freeze_threshold) else freeze_threshold
         self.freeze_window = freeze_window
@@ -82,6 +90,7 @@ class EpisodeControl:
         self.span_tolerance = span_tolerance
         self.restart_episodes = restart_episodes
         self.restart_learns_episode = restart_learns_episode
+        self.cut_lost_tries = cut_lost_tries
         self._check_parameters()
         self.frozen = False
         self.n_restarts = 0
@@ -112,6 +121,9 @@ class EpisodeControl:
             or (is_finite_real(self.span_tolerance) and 0.0 <= self.span_tolerance <= 1.0),
             "restart_episodes": self.restart_episodes is None or _is_count(self.restart_episodes),
             "restart_learns_episode": isinstance(self.restart_learns_episode, (bool, np.bool_)),
+            # A lost try ends its model: with more episodes per model the cut would overrule that count.
+            "cut_lost_tries": isinstance(self.cut_lost_tries, (bool, np.bool_))
+            and (not self.cut_lost_tries or self.restart_episodes == 1),
         }
         for name, ok in checks.items():
             if not ok:
@@ -123,13 +135,15 @@ class EpisodeControl:
 
         Freeze at the task's published ``reward_threshold`` after one episode, or, for a task that
         publishes none, at the adaptive threshold; thaw when the returns played frozen fall a tenth of
-        the returns' span below it; a new model after every unfrozen episode. Nothing in it is per task.
+        the returns' span below it; a new model after every unfrozen episode, and at once when a try on
+        a task that pays costs has lost (``cut_lost_tries``). Nothing in it is per task.
         """
         return cls(
             freeze_threshold=reward_threshold,
             freeze_window=1,
             span_tolerance=DEFAULT_SPAN_TOLERANCE,
             restart_episodes=1,
+            cut_lost_tries=True,
         )
 
     def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
@@ -156,6 +170,36 @@ class EpisodeControl:
                 self.n_restarts += 1
                 events.append(EpisodeEvent("restart", f"{n} episode{'s' if n != 1 else ''} in a row unfrozen"))
         return events
+
+    def cut_try(self, try_return: float, max_reward: float) -> EpisodeEvent | None:
+        """A ``"restart"`` event when the try under way has lost (``cut_lost_tries``), else None.
+
+        Lost: not frozen, every reward seen <= 0 (``max_reward``), and the try's return already below a
+        ``freeze_threshold`` < 0, so rewards like those seen cannot bring it back. With a threshold >= 0
+        and costs only, no try could reach it and every try would be cut at its first step: no cut then.
+        Nor at the adaptive threshold: it follows the best return seen, and a try that began mid-episode
+        (an Acrobot arm already swinging) can return more than any whole episode, so the bar rose past
+        what whole tries reach and the search stalled (tuning: Acrobot's light arm, 0/16 solved against
+        2/16, three seeds at last-100 returns near -400; docs/research/tuning.md, "Lost tries"). The cut
+        counts as an unfrozen try (a restart), without a return: a cut try's return says only that it
+        lost, so the thaw keeps judging by returns of tries that ended.
+
+        :param try_return: the lowest return so far of the present model's tries under way (one per env)
+        :param max_reward: the largest raw reward seen so far (-inf before any)
+        """
+        if not self.cut_lost_tries or self.frozen or max_reward > 0.0:
+            return None
+        threshold = self.freeze_threshold
+        if threshold is None or threshold >= 0.0 or not try_return < threshold:
+            return None
+        self._returns.clear()
+        self._unfrozen_in_a_row = 0
+        self.n_restarts += 1
+        return EpisodeEvent("restart", f"the try's return {try_return:.1f} fell below the threshold {threshold:.1f}")
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # An EpisodeControl pickled (saved with a QIGMN) by a version before lost tries were cut judged whole episodes.
+        self.__dict__.update({"cut_lost_tries": False, **state})
 
     def _judge(self) -> EpisodeEvent | None:
         """Freeze on the mean of the last ``freeze_window`` returns; thaw by either rule."""

@@ -19,7 +19,14 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_qigmn.buffers import ReplayOrder, StackContents
 from sb3_qigmn.common import StackAlgorithm, box_bounds
-from sb3_qigmn.episode_control import EpisodeControl, RandomPrior, as_episode_control, as_prior, is_auto
+from sb3_qigmn.episode_control import (
+    EpisodeControl,
+    EpisodeEvent,
+    RandomPrior,
+    as_episode_control,
+    as_prior,
+    is_auto,
+)
 from sb3_qigmn.igmn import IGMN, is_finite_real
 from sb3_qigmn.policies import IGMNPolicy
 
@@ -102,7 +109,8 @@ class QIGMN(StackAlgorithm):
         that the rewards seen so far allow, ``(min(0, r_min), max(0, r_max)) / (1 - gamma)`` (0 is in them:
         an episode may end). None: no clipping.
     :param episode_control: an :class:`~sb3_qigmn.episode_control.EpisodeControl` or the dict of its
-        arguments: freeze learning at a return threshold (the paper's trick), thaw, restart. ``"auto"``:
+        arguments: freeze learning at a return threshold (the paper's trick), thaw, restart, cut a lost
+        try mid-episode. ``"auto"``:
         :meth:`EpisodeControl.default` at the env's ``spec.reward_threshold`` (an adaptive threshold when
         the env publishes none). None: off (learn on every episode).
     :param prior: a :class:`~sb3_qigmn.episode_control.RandomPrior` or the dict of its arguments
@@ -200,6 +208,7 @@ class QIGMN(StackAlgorithm):
         self._stale_stacks = np.zeros(0, dtype=bool)
         # The range of the rewards learned from so far (q_init/q_clip "auto"); (inf, -inf) before any.
         self._reward_range = (math.inf, -math.inf)
+        self._max_reward = -math.inf  # the largest raw reward seen (cut_lost_tries); it describes the task
         self._last_td_error = float("nan")
         if _init_setup_model:
             self._setup_model()
@@ -237,6 +246,7 @@ class QIGMN(StackAlgorithm):
         # A new model; load() then replaces it with the saved one (set_parameters: the policy's state).
         self.policy.set_estimator(self._build_estimator(), self._draw_prior())
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
+        self._reset_tries()
         # A tuple here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
         if self.q_clip is not None and not is_auto(self.q_clip):
             self.q_clip = (float(self.q_clip[0]), float(self.q_clip[1]))
@@ -255,6 +265,16 @@ class QIGMN(StackAlgorithm):
             spec = None
         threshold = getattr(spec, "reward_threshold", None)
         self.episode_control = EpisodeControl.default(None if threshold is None else float(threshold))
+
+    def _reset_tries(self) -> None:
+        """Forget the episodes under way (``cut_lost_tries``' bookkeeping): a new buffer, env or reset."""
+        self._episode_return = np.zeros(self.n_envs)  # each env's raw return so far in its episode
+        self._episode_steps = np.zeros(self.n_envs, dtype=np.int64)  # and its steps so far
+        self._try_start = np.zeros(self.n_envs)  # the part of it earned before the present model began
+        self._mid_try = np.zeros(self.n_envs, dtype=bool)  # whether the present model began mid-episode there
+
+    def _cuts_tries(self) -> bool:
+        return isinstance(self.episode_control, EpisodeControl) and self.episode_control.cut_lost_tries
 
     def _return_bounds(self) -> tuple[float, float] | None:
         """Bounds of any discounted return with rewards in the range seen.
@@ -354,22 +374,88 @@ class QIGMN(StackAlgorithm):
         super()._update_info_buffer(infos, dones)
         if self.episode_control is None:
             return
-        returns = [float(info["episode"]["r"]) for info in infos if info.get("episode") is not None]
+        returns = self._try_returns(infos)
         for event in self.episode_control.end_episodes(returns):
-            if event.kind == "frozen":
-                self.exploration_rate = 0.0
-            elif event.kind == "restart":
-                self._restart()
-            if self.verbose >= 2:
-                print(f"QIGMN: {event.kind} at step {self.num_timesteps} ({event.reason})")
+            self._on_event(event)
+
+    def _try_returns(self, infos: list[dict[str, Any]]) -> list[float]:
+        """The returns of the tries that ended with this step's episodes, in env order.
+
+        Without ``cut_lost_tries`` a try is the episode (Monitor's return). With it, a try that began
+        mid-episode counts only its own part, and one that the time limit cut short is left out (its
+        model plays the next episode whole: a short try would pass a cost threshold unearned).
+        """
+        ended = [i for i, info in enumerate(infos) if info.get("episode") is not None]
+        if not self._cuts_tries():
+            return [float(infos[i]["episode"]["r"]) for i in ended]
+        returns = []
+        for i in ended:
+            if not (self._mid_try[i] and infos[i].get("TimeLimit.truncated", False)):
+                returns.append(float(infos[i]["episode"]["r"]) - self._try_start[i])
+            # The episode is over: a restart now starts the env's next try at its first step (this step's
+            # reward is added, then cleared, when the transition is stored).
+            self._episode_return[i], self._episode_steps[i] = 0.0, 0
+            self._try_start[i], self._mid_try[i] = 0.0, False
+        return returns
+
+    def _on_event(self, event: EpisodeEvent) -> None:
+        """Act on an episode-control decision (and print it with ``verbose=2``)."""
+        if event.kind == "frozen":
+            self.exploration_rate = 0.0
+        elif event.kind == "restart":
+            self._restart()
+        if self.verbose >= 2:
+            print(f"QIGMN: {event.kind} at step {self.num_timesteps} ({event.reason})")
 
     def _restart(self) -> None:
         """A new estimator, and a new draw of the prior (a new random linear policy)."""
         assert self.episode_control is not None
         self.policy.set_estimator(self._build_estimator(), self._draw_prior())
+        if self._cuts_tries():  # the new model's tries begin now in the episodes under way
+            self._try_start[:] = self._episode_return
+            self._mid_try[:] = self._episode_steps > 0
         if not self.episode_control.restart_learns_episode:
             # Every env's stack: the ending env's last step is stored after this call, into it.
             self._stale_stacks[:] = True
+
+    def _store_transition(
+        self,
+        replay_buffer: Any,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray,  # type: ignore[override]
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """Store the step; with ``cut_lost_tries``, also add its raw rewards to the episodes' returns."""
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if not self._cuts_tries():
+            return
+        raw = reward if self._vec_normalize_env is None else self._vec_normalize_env.get_original_reward()
+        raw = np.asarray(raw, dtype=np.float64).reshape(-1)
+        self._max_reward = max(self._max_reward, float(raw.max()))
+        self._episode_return += raw
+        self._episode_steps += 1
+        ended = np.asarray(dones, dtype=bool).reshape(-1)
+        self._episode_return[ended], self._episode_steps[ended] = 0.0, 0
+
+    def _on_step(self) -> None:
+        """A new model at once when the present one's try has lost (``cut_lost_tries``), then SB3's step."""
+        control = self.episode_control
+        # Cheap tests first: on a task that pays rewards > 0 (CartPole) no try is ever cut.
+        if self._cuts_tries() and not control.frozen and self._max_reward <= 0.0:  # type: ignore[union-attr]
+            worst = float(np.min(self._episode_return - self._try_start))
+            event = control.cut_try(worst, self._max_reward)  # type: ignore[union-attr]
+            if event is not None:
+                self._on_event(event)
+        super()._on_step()
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        last_obs = self._last_obs
+        result = super()._setup_learn(*args, **kwargs)
+        if self._last_obs is not last_obs or len(self._episode_return) != self.n_envs:
+            self._reset_tries()  # SB3 reset the env (or a new env was set): no episode is under way
+        return result
 
     # --------------------------------------------------------------- learning
     def train(self, gradient_steps: int, batch_size: int) -> None:

@@ -223,6 +223,7 @@ def test_default_reads_the_published_threshold() -> None:
     assert published.freeze_threshold == 475.0 and published.threshold == 475.0
     assert published.freeze_window == 1 and published.restart_episodes == 1
     assert published.span_tolerance == 0.1 and published.unfreeze_threshold is None
+    assert published.cut_lost_tries and EpisodeControl(475.0).cut_lost_tries is False
     adaptive = EpisodeControl.default(None)
     assert adaptive.freeze_threshold is None and adaptive.threshold is None
 
@@ -328,6 +329,60 @@ def test_the_spell_takes_every_episode_of_a_frozen_call() -> None:
 
 
 # ---------------------------------------------------------------------------
+# Lost tries
+# ---------------------------------------------------------------------------
+def _cutting(threshold: float | None = -100.0) -> EpisodeControl:
+    return EpisodeControl(threshold, freeze_window=1, span_tolerance=0.1, restart_episodes=1, cut_lost_tries=True)
+
+
+def test_a_try_below_a_cost_threshold_is_cut_and_counts_as_a_restart() -> None:
+    control = _cutting()
+    assert control.cut_try(-100.0, -1.0) is None  # at the threshold: not lost yet
+    event = control.cut_try(-101.0, -1.0)
+    assert event == EpisodeEvent("restart", "the try's return -101.0 fell below the threshold -100.0")
+    assert control.n_restarts == 1 and control._unfrozen_in_a_row == 0 and not control.frozen
+    assert control._best == -math.inf  # a cut try's return is not a return: the statistics are untouched
+
+
+@pytest.mark.parametrize(
+    ("control", "try_return", "max_reward"),
+    [
+        (EpisodeControl(-100.0, freeze_window=1, restart_episodes=1), -101.0, -1.0),  # not asked for
+        (_cutting(), -101.0, 0.5),  # a reward > 0 was seen: a try may still recover
+        (_cutting(10.0), -1.0, -1.0),  # a threshold >= 0 with costs only: every try would be cut at once
+        (_cutting(0.0), -1.0, -1.0),
+        (_cutting(None), -1e6, -1.0),  # the adaptive threshold before two returns differ: none yet
+        (_cutting(), float("nan"), -1.0),
+    ],
+)
+def test_no_cut_unless_every_condition_holds(control: EpisodeControl, try_return: float, max_reward: float) -> None:
+    assert control.cut_try(try_return, max_reward) is None and control.n_restarts == 0
+
+
+def test_no_cut_while_frozen() -> None:
+    control = _cutting()
+    assert _kinds(control.end_episodes([-80.0])) == ["frozen"]
+    assert control.cut_try(-150.0, -1.0) is None and control.n_restarts == 0
+
+
+def test_no_cut_at_the_adaptive_threshold() -> None:
+    control = _cutting(None)
+    control.end_episodes([-500.0])
+    control.end_episodes([-200.0])  # best -200, span 300: threshold -230, frozen on this one
+    assert control.threshold == pytest.approx(-230.0) and control.frozen
+    control.end_episodes([-500.0, -500.0])  # the thaw: the frozen spell fell below its bar
+    assert not control.frozen
+    assert control.cut_try(-1e6, -1.0) is None and control.n_restarts == 3  # the episodes' restarts only
+
+
+def test_an_episode_control_pickled_before_cuts_judges_whole_episodes() -> None:
+    old = EpisodeControl.__new__(EpisodeControl)
+    state = {k: v for k, v in _cutting().__dict__.items() if k != "cut_lost_tries"}
+    old.__setstate__(state)
+    assert old.cut_lost_tries is False and old.cut_try(-500.0, -1.0) is None
+
+
+# ---------------------------------------------------------------------------
 # Validation
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize(
@@ -364,6 +419,11 @@ def test_the_spell_takes_every_episode_of_a_frozen_call() -> None:
         ({"restart_learns_episode": "no"}, "restart_learns_episode='no'"),
         ({"restart_learns_episode": 0}, "restart_learns_episode=0"),
         ({"restart_learns_episode": None}, "restart_learns_episode=None"),
+        ({"cut_lost_tries": "yes"}, "cut_lost_tries='yes'"),
+        ({"cut_lost_tries": 1, "restart_episodes": 1}, "cut_lost_tries=1"),
+        # A lost try ends its model, so a model cannot also be given several episodes.
+        ({"cut_lost_tries": True}, "cut_lost_tries=True"),
+        ({"cut_lost_tries": True, "restart_episodes": 3}, "cut_lost_tries=True"),
     ],
 )
 def test_bad_arguments_name_themselves(kwargs: dict[str, Any], name: str) -> None:

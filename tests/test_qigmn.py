@@ -16,7 +16,7 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
 from sb3_qigmn.episode_control import EpisodeControl, RandomPrior
@@ -62,6 +62,32 @@ class ChainEnv(gym.Env):
             else:
                 reward = math.inf
         return obs, reward, self.t >= self.length, False, {}
+
+
+class CostEnv(gym.Env):
+    """Pays -1 per step (a task that pays costs); terminates after ``goal_at`` steps (None: never), and
+    its spec publishes ``reward_threshold`` -5 (make it with ``TimeLimit``, as gymnasium does)."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    spec = gym.envs.registration.EnvSpec("sb3_qigmn_test/Cost-v0", reward_threshold=-5.0, max_episode_steps=20)
+
+    def __init__(self, goal_at: int | None = None) -> None:
+        self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.goal_at, self.t = goal_at, 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        return np.zeros(1, np.float32), -1.0, self.t == self.goal_at, False, {}
+
+
+def _cost_task(goal_at: int | None = None, n_envs: int = 1) -> DummyVecEnv:
+    return make_vec_env(lambda: TimeLimit(CostEnv(goal_at), 20), n_envs=n_envs)  # Monitor: the returns
 
 
 class SpaceEnv(gym.Env):
@@ -465,6 +491,55 @@ def test_default_episode_control_reads_the_env_spec(tmp_path: Path) -> None:
     assert loaded.episode_control.n_restarts == no_spec.episode_control.n_restarts > 0
     with pytest.raises(TypeError, match="QIGMN episode_control must be .* 'auto' or None, got 'Auto'"):
         QIGMN("CartPole-v1", episode_control="Auto")  # type: ignore[arg-type]
+
+
+# EpisodeControl.default's rules with each try a whole episode.
+CUTLESS_DEFAULT: dict[str, Any] = {
+    "freeze_threshold": -5.0,
+    "freeze_window": 1,
+    "span_tolerance": 0.1,
+    "restart_episodes": 1,
+}
+
+
+@pytest.mark.parametrize("normalized", [False, True])
+def test_a_lost_try_hands_over_mid_episode(normalized: bool) -> None:
+    """The defaults on a task that pays costs: a try below the threshold (-5) is cut at once.
+
+    Episode 1 (20 steps): cuts at steps 6, 12 and 18; the model from step 18 is cut short by the time
+    limit, so it is not judged and plays episode 2 whole, which is cut at 6, 12 and 18 again. The rule
+    reads the raw rewards (VecNormalize scales the ones the model learns from).
+    """
+    env = _cost_task()
+    model = QIGMN(env=VecNormalize(env, norm_obs=False) if normalized else env, seed=0)
+    assert model.episode_control.cut_lost_tries and model.episode_control.freeze_threshold == -5.0
+    model.learn(20)
+    assert model.episode_control.n_restarts == 3 and not model.frozen_
+    model.learn(20, reset_num_timesteps=False)
+    assert model.episode_control.n_restarts == 6 and not model.frozen_
+    whole = QIGMN(env=_cost_task(), seed=0, episode_control={**CUTLESS_DEFAULT})
+    whole.learn(40)
+    assert whole.episode_control.n_restarts == 2  # one model per episode
+
+
+def test_a_try_is_judged_on_its_own_return() -> None:
+    """The goal at step 8: the model that began at step 6 (after the cut) earned -2 of the episode's -8,
+    which reaches the threshold -5, so it is kept; judged on the episode's return it would be replaced."""
+    model = QIGMN(env=_cost_task(goal_at=8), seed=0)
+    model.learn(8)
+    assert model.frozen_ and model.episode_control.n_restarts == 1
+    whole = QIGMN(env=_cost_task(goal_at=8), seed=0, episode_control={**CUTLESS_DEFAULT})
+    whole.learn(8)
+    assert not whole.frozen_ and whole.episode_control.n_restarts == 1
+
+
+def test_every_env_starts_a_new_try_at_a_cut() -> None:
+    """Two envs in step: the cut at step 6 starts the new model's tries in both, so the next cut is at 12."""
+    model = QIGMN(env=_cost_task(n_envs=2), seed=0)
+    model.learn(2 * 6)
+    assert model.episode_control.n_restarts == 1
+    model.learn(2 * 6, reset_num_timesteps=False)
+    assert model.episode_control.n_restarts == 2
 
 
 def test_auto_q_bounds_and_optimism_come_from_the_rewards_seen() -> None:
