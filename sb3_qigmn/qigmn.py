@@ -411,7 +411,7 @@ class QIGMN(StackAlgorithm):
         """A new estimator, and a new draw of the prior (a new random linear policy)."""
         assert self.episode_control is not None
         self.policy.set_estimator(self._build_estimator(), self._draw_prior())
-        if self._cuts_tries():  # the new model's tries begin now in the episodes under way
+        if self._cuts_tries() and self._max_reward <= 0.0:  # its tries begin now in the episodes under way
             self._try_start[:] = self._episode_return
             self._mid_try[:] = self._episode_steps > 0
         if not self.episode_control.restart_learns_episode:
@@ -427,13 +427,19 @@ class QIGMN(StackAlgorithm):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        """Store the step; with ``cut_lost_tries``, also add its raw rewards to the episodes' returns."""
+        """Store the step; with ``cut_lost_tries``, also add its raw rewards to the episodes' returns.
+
+        Once a reward > 0 has been seen no try can be cut again (``cut_try``), so the bookkeeping stops:
+        on CartPole after the first step, which then costs one comparison.
+        """
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        if not self._cuts_tries():
+        if self._max_reward > 0.0 or not self._cuts_tries():
             return
         raw = reward if self._vec_normalize_env is None else self._vec_normalize_env.get_original_reward()
         raw = np.asarray(raw, dtype=np.float64).reshape(-1)
         self._max_reward = max(self._max_reward, float(raw.max()))
+        if self._max_reward > 0.0:
+            return
         self._episode_return += raw
         self._episode_steps += 1
         ended = np.asarray(dones, dtype=bool).reshape(-1)

@@ -33,7 +33,7 @@ CartPole-v0:
     antithetic: false
 
 Acrobot-v1:
-  # Differs from the defaults: a prior on the first joint's velocity alone (features [4], scale 30), the paper's separate Q rate and LIFO pass, imputation and its own thaw (tuning.md, Acrobot-v1 sweeps: 60/60 solved, median 0, on seeds 1959-2018)
+  # Differs from the defaults: a prior on the first joint's velocity alone (features [4], scale 30), the paper's separate Q rate and LIFO pass, imputation and its own thaw (tuning.md, Acrobot-v1 sweeps: 60/60 solved, median 0, on seeds 1959-2018); it cuts lost tries as the defaults do (tuning.md, "Lost tries": first-100 -91.6 against -99.4 on seeds 2209-2224)
   n_timesteps: !!float 1.5e5
   policy: IGMNPolicy
   separate_q_rate: true
@@ -46,6 +46,7 @@ Acrobot-v1:
     unfreeze_margin: 30.0
     restart_episodes: 1
     restart_learns_episode: false
+    cut_lost_tries: true
   prior:
     scale: 30.0
     features: [4]
