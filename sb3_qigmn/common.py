@@ -177,13 +177,32 @@ class StackAlgorithm(OffPolicyAlgorithm):
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """Greedy action (``deterministic=True``), else epsilon-greedy, one draw per env (as DQN)."""
         actions, state = self.policy.predict(observation, state, episode_start, deterministic)
-        if deterministic or self.exploration_rate <= 0.0:
+        if deterministic:
             return actions, state
+        return self._explore(actions), state
+
+    def _explore(self, actions: np.ndarray) -> np.ndarray:
+        """Epsilon-greedy on greedy ``actions`` (any shape): each replaced by a uniform one with
+        probability ``exploration_rate``, one draw per entry from numpy's global generator (as DQN)."""
+        if self.exploration_rate <= 0.0:
+            return actions
         flat = np.atleast_1d(actions).copy()
         explore = np.random.rand(len(flat)) < self.exploration_rate
         if explore.any():
             flat[explore] = np.random.randint(self.policy.n_actions, size=int(explore.sum()))
-        return flat.reshape(np.shape(actions)), state
+        return flat.reshape(np.shape(actions))
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The training loop's action: :meth:`predict`'s epsilon-greedy on the policy's Q-values, without
+        its input checks. ``_last_obs`` is the VecEnv's batch, shape (n_envs, *obs_shape), and every one
+        was checked finite on arrival (``_setup_learn``, ``_store_transition``); the checks cost about
+        half of an acting step's own time on CartPole. The actions are the same, bit for bit."""
+        assert self._last_obs is not None, "self._last_obs was not set"
+        states = np.asarray(self._last_obs, dtype=np.float64).reshape(n_envs, self.policy.state_dim)
+        actions = self._explore(self.policy._q_values(states).argmax(axis=1))
+        return actions, actions  # a Discrete action space: the buffer stores the actions as taken
 
     def _current_exploration_rate(self) -> float:
         """Epsilon for the next step: the schedule's (QIGMN makes it 0 while frozen)."""

@@ -1175,3 +1175,18 @@ def test_buffer_keeps_one_stack_per_env() -> None:
     for t in range(3):
         push([t, 30 + t], [False, False])
     assert buf.full and buf.pos == 3 and buf.ready_envs().tolist() == [0, 1]
+
+
+@pytest.mark.parametrize("epsilon", [0.0, 0.5])
+def test_the_training_loops_actions_are_predicts(epsilon: float) -> None:
+    """``_sample_action`` skips predict()'s input checks but takes the same actions from the same draws."""
+    model = QIGMN(env=make_vec_env("CartPole-v1", n_envs=3, seed=0), seed=0)
+    model._last_obs = model.env.reset()  # type: ignore[assignment]
+    model.exploration_rate = epsilon
+    for _ in range(20):
+        np.random.seed(1)
+        sampled, buffered = model._sample_action(0, None, 3)
+        np.random.seed(1)
+        predicted, _ = model.predict(model._last_obs, deterministic=False)
+        assert np.array_equal(sampled, predicted) and sampled is buffered and sampled.shape == (3,)
+        model._last_obs, *_ = model.env.step(sampled)  # type: ignore[assignment]
