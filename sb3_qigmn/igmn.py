@@ -727,20 +727,104 @@ def _conditional(
         # Acting recalls one state per step: np.dot's 2-D product is the stacked matmul's BLAS call (the
         # same bits, checked in the tests) without its (K, n, .) broadcasts, and half a recall's time.
         return mu_t - np.dot(x_in - mu_i, regression[0].T), None
-    diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
-    x_t = mu_t[:, None, :] - np.matmul(diff, regression.transpose(0, 2, 1))  # (K, n, T)
-    if len(sp) == 1:
-        post = np.ones((1, len(x_in)))  # one component: its posterior is 1 whatever the distance
-        mean = x_t[0]
+    if len(sp) > 1:
+        # Several components: one compiled pass over (row, component) pairs. Numpy's route builds five
+        # (K, n, .) temporaries and ran at about 90 ns a pair on the planner's grid (docs/speed).
+        mean, second = _mixture_conditional_kernel(
+            x_in, mu_i, mu_t, prec_i, log_det_i, regression, cond_cov, np.log(sp), return_cov
+        )
+        if not return_cov:
+            return mean, None
     else:
-        d2 = np.maximum(_SUM(np.matmul(diff, prec_i) * diff, 2), 0.0)  # (K, n)
-        post = np.exp(_log_posteriors(d2.T, log_det_i[None], mu_i.shape[1], sp[None])).T  # (K, n)
-        mean = _SUM(post[:, :, None] * x_t, 0)
-    if not return_cov:
-        return mean, None
-    second = np.einsum("kn,ktu->ntu", post, cond_cov) + np.einsum("kn,knt,knu->ntu", post, x_t, x_t)
+        diff = x_in[None, :, :] - mu_i[:, None, :]  # (K, n, I)
+        x_t = mu_t[:, None, :] - np.matmul(diff, regression.transpose(0, 2, 1))  # (K, n, T)
+        mean = x_t[0]  # one component: its posterior is 1 whatever the distance
+        second = cond_cov[0][None] + x_t[0][:, :, None] * x_t[0][:, None, :]
     cov = second - mean[:, :, None] * mean[:, None, :]
     return mean, 0.5 * (cov + np.swapaxes(cov, 1, 2))
+
+
+@numba.njit(cache=True)
+def _mixture_conditional_kernel(
+    x_in: np.ndarray,
+    mu_i: np.ndarray,
+    mu_t: np.ndarray,
+    prec_i: np.ndarray,
+    log_det_i: np.ndarray,
+    regression: np.ndarray,
+    cond_cov: np.ndarray,
+    log_sp: np.ndarray,
+    with_second: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior-weighted conditional means (and second moments) of a mixture, row by row, compiled.
+
+    Per row ``x`` and component ``j``: ``e = x - mu_i,j``, the component's conditional mean
+    ``x_t,j = mu_t,j - R_j e`` (the Gaussian conditional, ``R_j = Lam_tt^-1 Lam_ti``), the input-marginal
+    distance ``d2_j = e^T Lam_ii.t e`` and the posterior ``p(j|x)`` of eqs. (2), (3) and (13) normalised in
+    log space (the ``(2 pi)^-I/2`` factor is common to all components and cancels). Then the mixture's
+    ``sum_j p(j|x) x_t,j`` and, when ``with_second``, ``sum_j p(j|x) (Cov_j + x_t,j x_t,j^T)`` (the law of
+    total covariance's first term). No fastmath: IEEE arithmetic, no reordering.
+
+    Parameters
+    ----------
+    x_in : ndarray of shape (n, I)
+    mu_i, mu_t, prec_i, log_det_i, regression, cond_cov : the terms of :func:`_conditional_terms`,
+        shapes (K, I), (K, T), (K, I, I), (K,), (K, T, I), (K, T, T)
+    log_sp : ndarray of shape (K,)
+    with_second : bool
+
+    Returns
+    -------
+    mean : ndarray of shape (n, T)
+    second : ndarray of shape (n, T, T), or of shape (0, T, T) without ``with_second``
+    """
+    n, n_in = x_in.shape
+    k_count, n_t = mu_t.shape
+    mean = np.zeros((n, n_t))
+    second = np.zeros((n if with_second else 0, n_t, n_t))
+    e = np.empty(n_in)
+    x_t = np.empty((k_count, n_t))
+    log_joint = np.empty(k_count)
+    sums = np.empty(n_t)
+    for r in range(n):
+        top = -np.inf
+        for k in range(k_count):
+            for i in range(n_in):
+                e[i] = x_in[r, i] - mu_i[k, i]
+            d2 = 0.0
+            for i in range(n_in):
+                acc = 0.0
+                for j in range(n_in):
+                    acc += prec_i[k, i, j] * e[j]
+                d2 += e[i] * acc
+            for t in range(n_t):
+                acc = 0.0
+                for i in range(n_in):
+                    acc += regression[k, t, i] * e[i]
+                x_t[k, t] = mu_t[k, t] - acc
+            # Rounding can give d2 = -1e-16 at the mean; a distance is never negative.
+            log_joint[k] = -0.5 * (max(d2, 0.0) + log_det_i[k]) + log_sp[k]
+            top = max(top, log_joint[k])
+        # Sums weighted by the unnormalised posteriors exp(log_joint - top), divided once by their total.
+        total = 0.0
+        sums[:] = 0.0
+        for k in range(k_count):
+            weight = math.exp(log_joint[k] - top)
+            log_joint[k] = weight
+            total += weight
+            for t in range(n_t):
+                sums[t] += weight * x_t[k, t]
+        for t in range(n_t):
+            mean[r, t] = sums[t] / total
+        if with_second:
+            for k in range(k_count):
+                for t in range(n_t):
+                    for u in range(n_t):
+                        second[r, t, u] += log_joint[k] * (cond_cov[k, t, u] + x_t[k, t] * x_t[k, u])
+            for t in range(n_t):
+                for u in range(n_t):
+                    second[r, t, u] /= total
+    return mean, second
 
 
 @numba.njit(cache=True)

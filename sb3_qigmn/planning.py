@@ -35,7 +35,7 @@ import itertools
 from typing import Any
 
 import numpy as np
-from scipy.sparse import csr_matrix
+import numba
 
 from sb3_qigmn.igmn import IGMN, all_finite
 
@@ -50,6 +50,69 @@ _CONSTRUCTOR_ARGS = (
 )  # fmt: skip
 _FITTED = ("visits_", "reward_sums_", "next_visits_", "next_ends_", "values_", "q_grid_")
 _COUNTERS = ("n_learned_", "n_plans_", "n_sweeps_", "_learned_at_plan")
+
+
+@numba.njit(cache=True)
+def _value_iteration(
+    reward: np.ndarray,
+    unknown: np.ndarray,
+    optimistic_value: float,
+    corners: np.ndarray,
+    coefs: np.ndarray,
+    values: np.ndarray,
+    max_iterations: int,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Sweeps of ``Q = r + P V`` (R-max: ``optimistic_value`` where unknown) and ``V = max_a Q``, compiled.
+
+    Each row's sum runs over its corners in order from 0, as a CSR matrix-vector product does: the
+    same values as the sparse product this replaced, without a (A N,) temporary per operation.
+
+    Parameters
+    ----------
+    reward : ndarray of shape (A * N,), rows in (action, node) order
+    unknown : ndarray of bool, shape (A * N,)
+    optimistic_value : float
+    corners : ndarray of int, shape (A * N, 2^d): the node indices of each row's interpolation
+    coefs : ndarray of shape (A * N, 2^d): ``gamma (1 - P(end))`` times the interpolation weights
+    values : ndarray of shape (N,): the start
+    max_iterations : int
+    tol : float
+        Stop after the first sweep in which no value moved by more than ``tol``.
+
+    Returns
+    -------
+    values : ndarray of shape (N,)
+    q : ndarray of shape (A * N,): the last sweep's Q
+    sweeps : int
+    """
+    n_nodes = values.size
+    n_actions = reward.size // n_nodes
+    q = np.empty(reward.size)
+    values = values.copy()
+    new_values = np.empty(n_nodes)
+    sweeps = 0
+    while sweeps < max_iterations:
+        for row in range(reward.size):
+            if unknown[row]:
+                q[row] = optimistic_value  # R-max: the untried look as good as possible
+                continue
+            acc = 0.0
+            for c in range(corners.shape[1]):
+                acc += coefs[row, c] * values[corners[row, c]]
+            q[row] = reward[row] + acc
+        change = 0.0
+        for node in range(n_nodes):
+            best = q[node]
+            for a in range(1, n_actions):
+                best = max(best, q[a * n_nodes + node])
+            change = max(change, abs(best - values[node]))
+            new_values[node] = best
+        values, new_values = new_values, values
+        sweeps += 1
+        if change <= tol:
+            break
+    return values, q, sweeps
 
 
 class GridPlanner:
@@ -148,6 +211,11 @@ class GridPlanner:
         axes = [np.linspace(0.0, 1.0, grid_size)] * d
         # (grid_size**d, d) box-normalized nodes, the last dim varying fastest (C order).
         self._nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
+        # The 2^d corners of a grid cell, in itertools.product((0, 1), repeat=d) order: as 0/1 steps per dim,
+        # and as offsets of the flat (C order) node index from the cell's lower corner.
+        self._strides = np.array([grid_size ** (d - 1 - i) for i in range(d)], dtype=np.int64)
+        self._corner_bits = np.array(list(itertools.product((False, True), repeat=d)))
+        self._corner_offsets = self._corner_bits @ self._strides
         self.values_ = np.zeros(len(self._nodes))  # V on the nodes
         self.q_grid_ = np.full((self.n_actions, len(self._nodes)), self.optimistic_value)
         self.n_learned_ = 0
@@ -248,12 +316,10 @@ class GridPlanner:
         pos = z * g
         base = np.minimum(pos.astype(np.int64), g - 1)  # the cell's lower corner (z = 1 in the last cell)
         frac = pos - base
-        nodes, weights = [], []
-        for corner in itertools.product((0, 1), repeat=self.dim):
-            c = np.asarray(corner)
-            nodes.append(np.ravel_multi_index(tuple((base + c).T), (self.grid_size,) * self.dim))
-            weights.append(np.prod(np.where(c == 1, frac, 1.0 - frac), axis=1))
-        return np.stack(nodes, axis=1), np.stack(weights, axis=1)
+        nodes = (base @ self._strides)[:, None] + self._corner_offsets[None]
+        # The product over dims, in dim order, of frac where the corner is the upper one and 1 - frac else.
+        weights = np.prod(np.where(self._corner_bits[None], frac[:, None, :], 1.0 - frac[:, None, :]), axis=2)
+        return nodes, weights
 
     # ------------------------------------------------------------ learning
     def learn(self, state: np.ndarray, action: int, reward: float, next_state: np.ndarray, terminated: bool) -> None:
@@ -312,28 +378,19 @@ class GridPlanner:
         cells = self._cell_index(self._nodes, self.cells)
         known = self.visits_[:, cells] >= self.min_visits  # (A, N)
         nodes, weights, p_end = self._next_terms(self._nodes)  # rows (A * N)
-        # The discounted, interpolated transition matrix: row (a, node) holds gamma (1 - P(end)) times the
-        # 2^d interpolation weights of that node's predicted next state. A sweep is then one sparse product.
+        # Row (a, node) of the discounted, interpolated transition: gamma (1 - P(end)) times the 2^d
+        # interpolation weights of that node's predicted next state, on its corner nodes.
         n_nodes = len(self._nodes)
-        data = (self.gamma * (1.0 - p_end)[:, None] * weights).ravel()
-        rows = np.repeat(np.arange(self.n_actions * n_nodes), weights.shape[1])
-        transition = csr_matrix((data, (rows, nodes.ravel())), shape=(self.n_actions * n_nodes, n_nodes))
+        coefs = self.gamma * (1.0 - p_end)[:, None] * weights
         reward = self._mean_reward(cells).ravel()
-        unknown = ~known.ravel()
         # Warm start from the last plan when gamma < 1 (a contraction: the same fixed point from any start,
         # in far fewer sweeps). With gamma = 1 the cap on sweeps is the horizon, so each plan starts at 0.
-        values = self.values_.copy() if self.gamma < 1.0 else np.zeros(n_nodes)
-        q = np.empty(self.n_actions * n_nodes)
-        sweeps = 0
-        while sweeps < self.max_iterations:
-            q = reward + transition @ values
-            q[unknown] = self.optimistic_value  # R-max: the untried look as good as possible
-            new_values = q.reshape(self.n_actions, n_nodes).max(axis=0)
-            change = float(np.max(np.abs(new_values - values)))
-            values = new_values
-            sweeps += 1
-            if change <= self.tol:
-                break
+        start = self.values_.copy() if self.gamma < 1.0 else np.zeros(n_nodes)
+        # int32 corners (the grid has at most MAX_GRID_NODES): half the memory a sweep reads, same sums.
+        corners = nodes.astype(np.int32)
+        values, q, sweeps = _value_iteration(
+            reward, ~known.ravel(), self.optimistic_value, corners, coefs, start, self.max_iterations, self.tol
+        )
         q = q.reshape(self.n_actions, n_nodes)
         self.values_, self.q_grid_ = values, q
         self.n_plans_ += 1

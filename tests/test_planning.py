@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
+from scipy.sparse import csr_matrix
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_qigmn.planner import IGMNPlanner, PlannerPolicy
@@ -117,6 +118,40 @@ def test_value_iteration_matches_policy_iteration_by_linear_solves() -> None:
         policy = improved
     np.testing.assert_allclose(planner.values_, values, atol=1e-8)
     np.testing.assert_allclose(planner.q_grid_, q_of(values), atol=1e-8)
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.9])
+def test_a_plan_is_the_sparse_matrix_sweeps_bit_for_bit(gamma: float) -> None:
+    """``plan()``'s compiled sweeps give the very values of the sweeps they replaced: ``Q = r + P V`` as a
+    scipy CSR product (optimistic where untried) and ``V = max_a Q``, to the same stop, compared exactly."""
+    rng = np.random.default_rng(3)
+    planner = GridPlanner(
+        np.array([-1.0, 0.0]), np.array([1.0, 3.0]), 3, gamma, grid_size=17, cells=4, tol=1e-6,
+        max_iterations=400, optimistic_value=0.0,
+    )  # fmt: skip
+    _fill(planner, rng, skip=(2, 5))
+    planner.plan()
+
+    cells = planner._cell_index(planner._nodes, planner.cells)
+    unknown = ~(planner.visits_[:, cells] >= planner.min_visits).ravel()
+    assert unknown.any() and not unknown.all()
+    nodes, weights, p_end = planner._next_terms(planner._nodes)
+    n, rows = len(planner._nodes), nodes.size // nodes.shape[1]
+    data = (gamma * (1.0 - p_end)[:, None] * weights).ravel()
+    transition = csr_matrix((data, (np.repeat(np.arange(rows), nodes.shape[1]), nodes.ravel())), shape=(rows, n))
+    reward = planner._mean_reward(cells).ravel()
+    values, sweeps = np.zeros(n), 0
+    while sweeps < planner.max_iterations:
+        q = reward + transition @ values
+        q[unknown] = planner.optimistic_value
+        new_values = q.reshape(3, n).max(axis=0)
+        change, values, sweeps = np.max(np.abs(new_values - values)), new_values, sweeps + 1
+        if change <= planner.tol:
+            break
+    assert 1 < sweeps < planner.max_iterations  # stopped by tol, after more than one sweep
+    assert planner.n_sweeps_ == sweeps
+    np.testing.assert_array_equal(planner.values_, values)
+    np.testing.assert_array_equal(planner.q_grid_, q.reshape(3, n))
 
 
 def test_dynamics_models_recover_linear_dynamics() -> None:
