@@ -195,15 +195,21 @@ def _exact_mixture_conditional(naive: NaiveIGMN, row: np.ndarray) -> np.ndarray:
     return post @ conds
 
 
-@pytest.mark.parametrize("n_in", [1, 3, 5])
-def test_batched_recall_of_several_components_is_each_rows_exact_conditional(n_in: int) -> None:
-    """A batch of rows (the compiled pass over rows and components, as the planner's grid recalls it):
-    every row is its own posterior-weighted exact conditional, rows near and far from the components."""
+def _trained_twins() -> tuple[IGMN, NaiveIGMN]:
+    """Both models after the same stream of three clusters (several components)."""
     fast, naive = _twin_models({})
     for x in _stream(seed=8):
         fast.learn(x)
         naive.learn(x)
     assert fast.n_components_ >= 3
+    return fast, naive
+
+
+@pytest.mark.parametrize("n_in", [1, 3, 5])
+def test_batched_recall_of_several_components_is_each_rows_exact_conditional(n_in: int) -> None:
+    """A batch of rows (the compiled pass over rows and components, as the planner's grid recalls it):
+    every row is its own posterior-weighted exact conditional, rows near and far from the components."""
+    fast, naive = _trained_twins()
     rng = np.random.default_rng(4)
     near = naive.means_[rng.integers(fast.n_components_, size=150), :n_in] + rng.normal(size=(150, n_in))
     X = np.concatenate([near, rng.normal(scale=12.0, size=(50, n_in))])
@@ -216,11 +222,7 @@ def test_batched_recall_of_several_components_is_each_rows_exact_conditional(n_i
 @pytest.mark.parametrize("n_in", [1, 3, 4, 5])  # 5, 3, 2 and 1 targets
 def test_one_row_recall_after_an_update_is_the_exact_conditional(n_in: int) -> None:
     """One row on new parameters takes the single-row route (no cached terms); the next builds the terms."""
-    fast, naive = _twin_models({})
-    for x in _stream(seed=8):
-        fast.learn(x)
-        naive.learn(x)
-    assert fast.n_components_ >= 3
+    fast, naive = _trained_twins()
     rng = np.random.default_rng(3)
     for row in naive.means_[rng.integers(fast.n_components_, size=4), :n_in] + rng.normal(scale=0.5, size=(4, n_in)):
         fast.means_ = fast.means_.copy()  # new parameter arrays, as after an update
