@@ -1,0 +1,62 @@
+"""Experiment (not in the product): every second pair of prior draws reads the state scaled by its bounds.
+
+The defaults draw ``W`` (antithetic pairs ``W``, ``-W``) and play ``W . s`` over the raw observation.
+``prior_scaling.py`` found that the same draws over ``z = (s - centre) / half-width`` (every dim whose Box
+bounds are finite; others raw) find balancing CartPole policies about four times as often and the only
+MountainCar policies that reach -110, but no Acrobot policy at -100, where the raw map finds 4-4.5%. This
+variant alternates the two maps by pair of draws (raw, raw, scaled, scaled, raw, ...), so that each map
+gets half of the tries and either kind of task keeps some of its rate.
+
+    PYTHONPATH=docs/research python benchmarks/sweep.py --model-class mixed_prior_map.MixedMapQIGMN \\
+        --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2226-2241 --max-episodes 300 --workers 2 --full '{}'
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from sb3_qigmn import QIGMN
+from sb3_qigmn.common import box_bounds
+
+
+class MixedMapQIGMN(QIGMN):
+    """QIGMN whose prior reads ``(s - centre) / half-width`` on the bounded dims for every second pair
+    of draws; ``prior_weights`` then holds ``W / half-width`` (per column) and ``centre`` is subtracted."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self._draws = 0
+        self._centre: np.ndarray | float = 0.0
+        super().__init__(*args, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        policy = self.policy
+
+        def prior_values(states: np.ndarray) -> np.ndarray:
+            assert policy.prior_weights is not None
+            return np.dot(states - self._centre, policy.prior_weights.T)
+
+        policy.prior_values = prior_values  # type: ignore[method-assign]
+
+    def _bounds_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centre and half-width per state dim, (d,) each: 0 and 1 on an unbounded dim (left raw)."""
+        assert isinstance(self.observation_space, spaces.Box)
+        low, high, bounded = box_bounds(self.observation_space)
+        bounded = bounded & (high > low)
+        centre = np.where(bounded, (np.where(bounded, low, 0.0) + np.where(bounded, high, 0.0)) / 2.0, 0.0)
+        half = np.where(bounded, (np.where(bounded, high, 1.0) - np.where(bounded, low, -1.0)) / 2.0, 1.0)
+        return centre.reshape(-1), half.reshape(-1)
+
+    def _draw_prior(self) -> np.ndarray | None:
+        weights = super()._draw_prior()
+        scaled = (self._draws // 2) % 2 == 1  # the pair W, -W shares its map
+        self._draws += 1
+        if weights is None or not scaled:
+            self._centre = 0.0
+            return weights
+        centre, half = self._bounds_map()
+        self._centre = centre
+        return weights / half
