@@ -18,28 +18,17 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from sb3_qigmn import QIGMN
+from centred_prior import CentredPriorQIGMN
 from sb3_qigmn.common import box_bounds
 
 
-class MixedMapQIGMN(QIGMN):
+class MixedMapQIGMN(CentredPriorQIGMN):
     """QIGMN whose prior reads ``(s - centre) / half-width`` on the bounded dims for every second pair
     of draws; ``prior_weights`` then holds ``W / half-width`` (per column) and ``centre`` is subtracted."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._draws = 0
-        self._centre: np.ndarray | float = 0.0
         super().__init__(*args, **kwargs)
-
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        policy = self.policy
-
-        def prior_values(states: np.ndarray) -> np.ndarray:
-            assert policy.prior_weights is not None
-            return np.dot(states - self._centre, policy.prior_weights.T)
-
-        policy.prior_values = prior_values  # type: ignore[method-assign]
 
     def _bounds_map(self) -> tuple[np.ndarray, np.ndarray]:
         """Centre and half-width per state dim, (d,) each: 0 and 1 on an unbounded dim (left raw)."""

@@ -21,11 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from sb3_qigmn import QIGMN
+from centred_prior import CentredPriorQIGMN
+
 from sb3_qigmn.buffers import StackContents
 
 
-class StandardizedPriorQIGMN(QIGMN):
+class StandardizedPriorQIGMN(CentredPriorQIGMN):
     """QIGMN whose prior is linear in the standardized state, ``W (s - m) / sd``.
 
     The policy's prior term is replaced by one that subtracts the centre ``m`` frozen at the draw;
@@ -36,18 +37,7 @@ class StandardizedPriorQIGMN(QIGMN):
         self._count = 0
         self._sum: np.ndarray | None = None
         self._sum_sq: np.ndarray | None = None
-        self._centre: np.ndarray | float = 0.0
         super().__init__(*args, **kwargs)
-
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        policy = self.policy
-
-        def prior_values(states: np.ndarray) -> np.ndarray:
-            assert policy.prior_weights is not None
-            return (states - self._centre) @ policy.prior_weights.T
-
-        policy.prior_values = prior_values  # type: ignore[method-assign]
 
     def _learn_stack(self, env_idx: int, stack: StackContents) -> None:
         states = np.asarray(stack.observations, dtype=np.float64).reshape(len(stack.actions), -1)
