@@ -28,6 +28,7 @@ class MixedMapQIGMN(CentredPriorQIGMN):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._draws = 0
+        self._scaled = False  # the present pair's map
         super().__init__(*args, **kwargs)
 
     def _bounds_map(self) -> tuple[np.ndarray, np.ndarray]:
@@ -39,11 +40,16 @@ class MixedMapQIGMN(CentredPriorQIGMN):
         half = np.where(bounded, (np.where(bounded, high, 1.0) - np.where(bounded, low, -1.0)) / 2.0, 1.0)
         return centre.reshape(-1), half.reshape(-1)
 
+    def _pair_scaled(self, pair: int) -> bool:
+        """Whether pair number ``pair`` of draws reads the scaled state: every second pair."""
+        return pair % 2 == 1
+
     def _draw_prior(self) -> np.ndarray | None:
         weights = super()._draw_prior()
-        scaled = (self._draws // 2) % 2 == 1  # the pair W, -W shares its map
+        if self._draws % 2 == 0:  # a fresh draw starts a pair; its antithetic twin keeps the map
+            self._scaled = self._pair_scaled(self._draws // 2)
         self._draws += 1
-        if weights is None or not scaled:
+        if weights is None or not self._scaled:
             self._centre = 0.0
             return weights
         centre, half = self._bounds_map()
