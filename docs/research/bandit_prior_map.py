@@ -54,3 +54,18 @@ class BanditMapQIGMN(MixedMapQIGMN):
     def _draw_prior(self) -> np.ndarray | None:
         self._judged = False  # a new model
         return super()._draw_prior()
+
+
+class RawFirstBanditMapQIGMN(BanditMapQIGMN):
+    """:class:`BanditMapQIGMN` whose first ``raw_pairs`` pairs of draws are the defaults' (raw map), so
+    a task that the raw map serves keeps the defaults' early tries; the Thompson choice starts after
+    them, its counts including those raw tries.
+
+        PYTHONPATH=docs/research python benchmarks/sweep.py --model-class bandit_prior_map.RawFirstBanditMapQIGMN \\
+            --env sb3_qigmn_tune/MountainCarStrongEngine-v0 --seeds 2258-2273 --max-episodes 300 --workers 2 --full '{}'
+    """
+
+    raw_pairs = 20
+
+    def _pair_scaled(self, pair: int) -> bool:
+        return False if pair < self.raw_pairs else super()._pair_scaled(pair)
