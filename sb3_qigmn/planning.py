@@ -34,8 +34,8 @@ from __future__ import annotations
 import itertools
 from typing import Any
 
-import numpy as np
 import numba
+import numpy as np
 
 from sb3_qigmn.igmn import IGMN, all_finite
 

@@ -18,8 +18,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from centred_prior import CentredPriorQIGMN
-from sb3_qigmn.common import box_bounds
+from centred_prior import CentredPriorQIGMN, bounds_scaling
 
 
 class MixedMapQIGMN(CentredPriorQIGMN):
@@ -30,15 +29,6 @@ class MixedMapQIGMN(CentredPriorQIGMN):
         self._draws = 0
         self._scaled = False  # the present pair's map
         super().__init__(*args, **kwargs)
-
-    def _bounds_map(self) -> tuple[np.ndarray, np.ndarray]:
-        """Centre and half-width per state dim, (d,) each: 0 and 1 on an unbounded dim (left raw)."""
-        assert isinstance(self.observation_space, spaces.Box)
-        low, high, bounded = box_bounds(self.observation_space)
-        bounded = bounded & (high > low)
-        centre = np.where(bounded, (np.where(bounded, low, 0.0) + np.where(bounded, high, 0.0)) / 2.0, 0.0)
-        half = np.where(bounded, (np.where(bounded, high, 1.0) - np.where(bounded, low, -1.0)) / 2.0, 1.0)
-        return centre.reshape(-1), half.reshape(-1)
 
     def _pair_scaled(self, pair: int) -> bool:
         """Whether pair number ``pair`` of draws reads the scaled state: every second pair."""
@@ -52,6 +42,7 @@ class MixedMapQIGMN(CentredPriorQIGMN):
         if weights is None or not self._scaled:
             self._centre = 0.0
             return weights
-        centre, half = self._bounds_map()
+        assert isinstance(self.observation_space, spaces.Box)
+        centre, half = bounds_scaling(self.observation_space)
         self._centre = centre
         return weights / half

@@ -7,8 +7,8 @@ The defaults' search over priors plays, in effect, ``a = argmax_a W_a . s`` with
 all, on two feature maps of the observation:
 
 - ``raw``: ``s`` itself, as the defaults do;
-- ``bounds``: ``(s - centre) / half-width`` on every dim whose Box bounds are finite (others raw), so that
-  every bounded dim spans [-1, 1].
+- ``bounds``: ``(s - centre) / half-width`` on every dim bounded on both sides (others raw), so that
+  every bounded dim spans [-1, 1] (``centred_prior.bounds_scaling``, as ``mixed_prior_map.py`` draws).
 
 It prints, per tuning variant and map, the mean, median and 90th percentile of the returns, the best one,
 and the fraction of draws whose single episode reached the base task's threshold (what a one-episode try
@@ -30,15 +30,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from generality import TUNING_TASKS, register_tasks  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from centred_prior import bounds_scaling  # noqa: E402
+
 FeatureMap = Callable[[np.ndarray], np.ndarray]
 
 
 def feature_maps(space: gym.spaces.Box) -> dict[str, FeatureMap]:
     """The two maps of an observation (d,) to the prior's input (d,)."""
-    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-    finite = np.isfinite(low) & np.isfinite(high)
-    centre = np.where(finite, (np.where(finite, low, 0.0) + np.where(finite, high, 0.0)) / 2.0, 0.0)
-    half = np.where(finite, (np.where(finite, high, 1.0) - np.where(finite, low, -1.0)) / 2.0, 1.0)
+    centre, half = bounds_scaling(space)
     return {
         "raw": lambda s: np.asarray(s, dtype=np.float64),
         "bounds": lambda s: (np.asarray(s, dtype=np.float64) - centre) / half,
