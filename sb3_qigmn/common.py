@@ -44,6 +44,16 @@ def box_bounds(space: spaces.Box) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return low, high, bounded
 
 
+def bounds_scaling(space: spaces.Box) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half-width per flattened dim, (d,) each, so that ``(s - centre) / half`` spans [-1, 1]
+    on every dim bounded on both sides; 0 and 1 on the others (left raw)."""
+    low, high, bounded = box_bounds(space)
+    bounded = bounded & (high > low)
+    centre = np.where(bounded, (np.where(bounded, low, 0.0) + np.where(bounded, high, 0.0)) / 2.0, 0.0)
+    half = np.where(bounded, (np.where(bounded, high, 1.0) - np.where(bounded, low, -1.0)) / 2.0, 1.0)
+    return centre, half
+
+
 SelfStackAlgorithm = TypeVar("SelfStackAlgorithm", bound="StackAlgorithm")
 
 

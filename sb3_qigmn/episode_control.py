@@ -235,11 +235,16 @@ class EpisodeControl:
         return EpisodeEvent("unfrozen", reason)
 
     @property
+    def has_span(self) -> bool:
+        """Whether two of the training returns judged so far differ (the search has a signal)."""
+        return self._best > self._worst
+
+    @property
     def threshold(self) -> float | None:
         """The freeze threshold now: ``freeze_threshold``, or the adaptive one (None while the span is 0)."""
         if self.freeze_threshold is not None:
             return self.freeze_threshold
-        if not self._best > self._worst:
+        if not self.has_span:
             return None
         return self._best - self._span_allowance()
 
@@ -289,18 +294,44 @@ class RandomPrior:
     seeds, every seed solved either way; the short pole 13/16 solved against 11/16; Acrobot's light arm
     6/24 against 4/24, first-100 about the same.
 
+    With ``flat_episodes``, the map the draws read flips while the search has no signal. A draw on the
+    scaled map reads ``(s - centre) / half`` (every dim bounded on both sides spans [-1, 1]; others raw),
+    stored as ``W / half`` and the centre. The map starts raw and flips after every ``flat_episodes``
+    training episodes before the first signal: the first kept model whose try began with its episode
+    (that model's map is kept for good), or the first two judged returns that differ (the map of the
+    first kept model is kept, else the present one). Why: while every try returns the same (MountainCar:
+    each lost try is cut at -111) the search learns nothing about its draws, and the raw map can be
+    blind there (MountainCar's velocity spans 0.14 against the position's 1.8, so no raw draw reaches
+    its goal); a task whose returns differ early (CartPole, LunarLander, Acrobot on every tuning seed)
+    runs as with the raw map alone. A kept try that began mid-episode inherits the state its
+    predecessor left, so it does not settle the map alone. (docs/research/tuning.md, "Flat returns".)
+
     :param scale: std of the prior's weights, > 0.
     :param features: indices into the flattened observation that the prior reads; ``W``'s other columns
         are zero (drawn, then zeroed, so the chosen columns get the draws of the full prior). None: all.
     :param antithetic: every second draw is the negation of the one before it (above); False: every draw
         is fresh.
+    :param flat_episodes: training episodes without a signal after which the map flips (above); None:
+        the raw map always.
     """
 
-    def __init__(self, scale: float, features: Sequence[int] | None = None, antithetic: bool = True) -> None:
+    def __init__(
+        self,
+        scale: float,
+        features: Sequence[int] | None = None,
+        antithetic: bool = True,
+        flat_episodes: int | None = None,
+    ) -> None:
         self.scale = scale
         self.features = None if features is None else tuple(features)
         self.antithetic = antithetic
-        self._pending: np.ndarray | None = None  # -W of the last fresh draw, for the next model
+        self.flat_episodes = flat_episodes
+        self._pending: tuple[np.ndarray, np.ndarray | None] | None = None  # -W and centre, for the next model
+        self.centre: np.ndarray | None = None  # the last draw's centre (None: the raw map)
+        self._scaled = False  # the map that fresh draws read
+        self._flat = 0  # training episodes ended before the first signal
+        self._settled = flat_episodes is None
+        self._first_kept: bool | None = None  # whether the first kept model read the scaled map
         if not (is_finite_real(scale) and scale > 0.0):
             raise ValueError(f"invalid RandomPrior argument scale={scale!r}: a finite number > 0")
         if not isinstance(antithetic, (bool, np.bool_)):
@@ -311,6 +342,8 @@ class RandomPrior:
             and len(set(self.features)) == len(self.features)
         ):
             raise ValueError(f"invalid RandomPrior argument features={features!r}: distinct indices >= 0")
+        if flat_episodes is not None and not _is_count(flat_episodes):
+            raise ValueError(f"invalid RandomPrior argument flat_episodes={flat_episodes!r}: an integer >= 1 or None")
         self.scale = float(scale)
 
     def check_state_dim(self, state_dim: int) -> None:
@@ -321,27 +354,70 @@ class RandomPrior:
                 f"{state_dim} dims (indices 0 to {state_dim - 1})"
             )
 
-    def draw(self, n_actions: int, state_dim: int) -> np.ndarray:
+    def draw(
+        self, n_actions: int, state_dim: int, scaling: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray:
         """``W``, shape (n_actions, state_dim): from numpy's global generator (which SB3 seeds), or with
-        ``antithetic`` every second time the negation of the draw before."""
+        ``antithetic`` every second time the negation of the draw before (on the same map). On the scaled
+        map it is ``W / half`` and :attr:`centre` is set (else None).
+
+        :param scaling: centre and half-width, (state_dim,) each (``common.bounds_scaling``); None: the
+            raw map only
+        """
         pending = self._pending
-        if pending is not None and pending.shape == (n_actions, state_dim):
+        if pending is not None and pending[0].shape == (n_actions, state_dim):
             self._pending = None
-            return pending
+            weights, self.centre = pending
+            return weights
         weights = np.random.standard_normal((n_actions, state_dim)) * self.scale
         if self.features is not None:
             unread = np.ones(state_dim, dtype=bool)
             unread[list(self.features)] = False  # a tuple would index dims, not entries
             weights[:, unread] = 0.0
-        self._pending = -weights if self.antithetic else None
+        self.centre = None
+        if self._scaled and scaling is not None:
+            self.centre, weights = scaling[0], weights / scaling[1]
+        self._pending = (-weights, self.centre) if self.antithetic else None
         return weights
 
+    def kept(self, whole_try: bool) -> None:
+        """The episode control kept the present model (a ``"frozen"`` event); ``whole_try``: its try began
+        at its episode's first step."""
+        if self._settled:
+            return
+        if self._first_kept is None:
+            self._first_kept = self.centre is not None
+        if whole_try:
+            self._settle(self.centre is not None)
+
+    def episodes_ended(self, n: int, span: bool) -> None:
+        """``n`` training episodes ended; ``span``: two judged returns so far differ."""
+        if self._settled:
+            return
+        if span:
+            self._settle(self._scaled if self._first_kept is None else self._first_kept)
+            return
+        for _ in range(n):
+            self._flat += 1
+            if self._flat % self.flat_episodes == 0:  # type: ignore[operator]
+                self._scaled = not self._scaled
+
+    def _settle(self, scaled: bool) -> None:
+        self._settled, self._scaled = True, scaled
+
     def __setstate__(self, state: dict[str, Any]) -> None:
-        # A RandomPrior pickled (saved with a QIGMN) by a version before antithetic draws kept drawing blind.
-        self.__dict__.update({"antithetic": False, "_pending": None, **state})
+        # A RandomPrior pickled (saved with a QIGMN) by an earlier version: blind draws (before antithetic
+        # pairs), the raw map only (before flat_episodes); its pending twin was a bare array then.
+        defaults = {"antithetic": False, "_pending": None, "flat_episodes": None, "centre": None, "_scaled": False}
+        self.__dict__.update({**defaults, "_flat": 0, "_settled": True, "_first_kept": None, **state})
+        if isinstance(self._pending, np.ndarray):
+            self._pending = (self._pending, None)
 
     def __repr__(self) -> str:
-        return f"RandomPrior(scale={self.scale}, features={self.features}, antithetic={self.antithetic})"
+        return (
+            f"RandomPrior(scale={self.scale}, features={self.features}, antithetic={self.antithetic}, "
+            f"flat_episodes={self.flat_episodes})"
+        )
 
 
 def _from_dict(value: Any, cls: type, name: str) -> Any:

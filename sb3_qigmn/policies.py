@@ -228,6 +228,12 @@ class ArrayQPolicy(BasePolicy):
         return self._predict(obs, deterministic=deterministic)
 
 
+def _check_finite(name: str, value: np.ndarray | None, shape: tuple[int, ...]) -> None:
+    """ValueError unless ``value`` is None or a finite array of ``shape``."""
+    if value is not None and (np.shape(value) != shape or not np.all(np.isfinite(value))):
+        raise ValueError(f"{name} must be finite with shape {shape}, got shape {np.shape(value)}")
+
+
 class IGMNPolicy(ArrayQPolicy):
     """Greedy policy over the Q-values the IGMN recalls from the state (plus the prior, if any).
 
@@ -237,24 +243,27 @@ class IGMNPolicy(ArrayQPolicy):
 
     igmn: IGMN | None = None  # attached by set_estimator (or load_state_dict)
     prior_weights: np.ndarray | None = None
+    prior_centre: np.ndarray | None = None
 
-    def set_estimator(self, igmn: IGMN, prior_weights: np.ndarray | None = None) -> None:
+    def set_estimator(
+        self, igmn: IGMN, prior_weights: np.ndarray | None = None, prior_centre: np.ndarray | None = None
+    ) -> None:
         """Attach the joint [state, Q] estimator (dim = state_dim + n_actions).
 
         :param prior_weights: the prior's weights ``W``, shape (n_actions, state_dim): the Q-values
             become ``recall + states @ W.T``; None: the recall alone
+        :param prior_centre: shape (state_dim,): the prior term reads ``(states - prior_centre) @ W.T``
+            (a prior drawn on the state scaled by its bounds); None: the raw states
         """
         if igmn.dim != self.state_dim + self.n_actions:
             raise ValueError(f"estimator has dim {igmn.dim}, expected {self.state_dim} + {self.n_actions}")
-        if prior_weights is not None and (
-            np.shape(prior_weights) != (self.n_actions, self.state_dim) or not np.all(np.isfinite(prior_weights))
-        ):
-            raise ValueError(
-                f"prior_weights must be finite with shape ({self.n_actions}, {self.state_dim}), "
-                f"got shape {np.shape(prior_weights)}"
-            )
+        _check_finite("prior_weights", prior_weights, (self.n_actions, self.state_dim))
+        _check_finite("prior_centre", prior_centre, (self.state_dim,))
+        if prior_centre is not None and prior_weights is None:
+            raise ValueError("prior_centre needs prior_weights")
         self.igmn = igmn
         self.prior_weights = prior_weights
+        self.prior_centre = prior_centre
 
     def _model_state(self) -> dict[str, Any] | None:
         if self.igmn is None:
@@ -262,11 +271,17 @@ class IGMNPolicy(ArrayQPolicy):
         state: dict[str, Any] = {"igmn": self.igmn.get_state()}
         if self.prior_weights is not None:
             state["prior_weights"] = self.prior_weights
+        if self.prior_centre is not None:
+            state["prior_centre"] = self.prior_centre
         return state
 
     def _set_model_state(self, state: dict[str, Any]) -> None:
-        prior = state.get("prior_weights")
-        self.set_estimator(IGMN.from_state(state["igmn"]), None if prior is None else np.asarray(prior, dtype=float))
+        prior, centre = state.get("prior_weights"), state.get("prior_centre")  # no centre: saved raw (or before it)
+        self.set_estimator(
+            IGMN.from_state(state["igmn"]),
+            None if prior is None else np.asarray(prior, dtype=float),
+            None if centre is None else np.asarray(centre, dtype=float),
+        )
 
     def _q_values(self, states: np.ndarray) -> np.ndarray:
         if self.igmn is None:
@@ -277,11 +292,13 @@ class IGMNPolicy(ArrayQPolicy):
         return q  # type: ignore[return-value]
 
     def prior_values(self, states: np.ndarray) -> np.ndarray:
-        """The prior's term ``W_a . s`` of the Q-values (needs ``prior_weights``).
+        """The prior's term ``W_a . (s - centre)`` of the Q-values (needs ``prior_weights``; no centre: ``W_a . s``).
 
         :param states: array of shape (n, state_dim), float64
         :return: array of shape (n, n_actions)
         """
         assert self.prior_weights is not None
         # np.dot: the same BLAS product as ``@`` (bit for bit), with less of numpy's dispatch per call.
-        return np.dot(states, self.prior_weights.T)
+        if self.prior_centre is None:
+            return np.dot(states, self.prior_weights.T)
+        return np.dot(states - self.prior_centre, self.prior_weights.T)

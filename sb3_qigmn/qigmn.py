@@ -18,7 +18,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_qigmn.buffers import ReplayOrder, StackContents
-from sb3_qigmn.common import StackAlgorithm, box_bounds
+from sb3_qigmn.common import StackAlgorithm, bounds_scaling, box_bounds
 from sb3_qigmn.episode_control import (
     EpisodeControl,
     EpisodeEvent,
@@ -33,7 +33,8 @@ from sb3_qigmn.policies import IGMNPolicy
 __all__ = ["QIGMN"]
 
 # The default prior: each new model a random linear policy (docs/design.md, "The defaults").
-DEFAULT_PRIOR: dict[str, Any] = {"scale": 10.0}
+# The map flips after 10 flat episodes: Acrobot's tuning seeds all saw a signal before that (tuning.md, "Flat returns").
+DEFAULT_PRIOR: dict[str, Any] = {"scale": 10.0, "flat_episodes": 10}
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
 _IGMN_KWARGS_SET_BY_QIGMN = {
@@ -114,9 +115,10 @@ class QIGMN(StackAlgorithm):
         :meth:`EpisodeControl.default` at the env's ``spec.reward_threshold`` (an adaptive threshold when
         the env publishes none). None: off (learn on every episode).
     :param prior: a :class:`~sb3_qigmn.episode_control.RandomPrior` or the dict of its arguments
-        (``scale``, ``features``, ``antithetic``): each new model starts as a random linear policy (the
-        default, scale 10: the search over models that the default episode control runs needs models that
-        differ; drawn in antithetic pairs ``W``, ``-W``). None: off.
+        (``scale``, ``features``, ``antithetic``, ``flat_episodes``): each new model starts as a random
+        linear policy (the default, scale 10: the search over models that the default episode control runs
+        needs models that differ; drawn in antithetic pairs ``W``, ``-W``; on the state scaled by its
+        bounds for spells of 10 episodes while every try returns the same). None: off.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``missing_covariance``, default here
         ``"keep"``; ``min_shrink``, ``variance_floor``, ``v_min``/``sp_min``). Keys that QIGMN derives
         from its own arguments raise a ValueError.
@@ -244,7 +246,7 @@ class QIGMN(StackAlgorithm):
         super()._setup_model()
         self._resolve_episode_control()
         # A new model; load() then replaces it with the saved one (set_parameters: the policy's state).
-        self.policy.set_estimator(self._build_estimator(), self._draw_prior())
+        self._new_model()
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
         self._reset_tries()
         # A tuple here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
@@ -305,11 +307,21 @@ class QIGMN(StackAlgorithm):
         self._reward_range = (min(low, float(np.min(rewards))), max(high, float(np.max(rewards))))
         if is_auto(self.q_init) and self.igmn is not None and self.igmn.n_components_ == 0:
             if self.igmn.mean_ini[-1] != self._initial_q():
-                self.policy.set_estimator(self._build_estimator(), self.prior_weights_)
+                self.policy.set_estimator(self._build_estimator(), self.prior_weights_, self.policy.prior_centre)
 
     def _draw_prior(self) -> np.ndarray | None:
-        """A new model's prior weights ``W`` (n_actions, state_dim), or None without a prior."""
-        return None if self.prior is None else self.prior.draw(self.policy.n_actions, self.policy.state_dim)
+        """A new model's prior weights ``W`` (n_actions, state_dim), or None without a prior (its centre,
+        on the scaled map, is then ``self.prior.centre``)."""
+        if self.prior is None:
+            return None
+        scaling = bounds_scaling(self.observation_space) if self.prior.flat_episodes is not None else None
+        return self.prior.draw(self.policy.n_actions, self.policy.state_dim, scaling)  # type: ignore[arg-type]
+
+    def _new_model(self) -> None:
+        """Attach a new estimator and a new draw of the prior to the policy."""
+        weights = self._draw_prior()
+        centre = None if weights is None or self.prior is None else self.prior.centre
+        self.policy.set_estimator(self._build_estimator(), weights, centre)
 
     def _observation_ranges(self) -> np.ndarray:
         """Per-dim range of the state: ``obs_range``, else ``high - low``, else ``unbounded_range``."""
@@ -374,9 +386,15 @@ class QIGMN(StackAlgorithm):
         super()._update_info_buffer(infos, dones)
         if self.episode_control is None:
             return
-        returns = self._try_returns(infos)
-        for event in self.episode_control.end_episodes(returns):
+        ended = [i for i, info in enumerate(infos) if info.get("episode") is not None]
+        # Read before _try_returns clears it: a model kept now on a try begun mid-episode (RandomPrior.kept).
+        self._kept_mid_try = bool(self._mid_try[ended].any()) if self._cuts_tries() else False
+        for event in self.episode_control.end_episodes(self._try_returns(infos)):
             self._on_event(event)
+        if self.prior is not None and ended:
+            self.prior.episodes_ended(len(ended), self.episode_control.has_span)
+
+    _kept_mid_try = False  # set per call of _update_info_buffer
 
     def _try_returns(self, infos: list[dict[str, Any]]) -> list[float]:
         """The returns of the tries that ended with this step's episodes, in env order.
@@ -402,6 +420,8 @@ class QIGMN(StackAlgorithm):
         """Act on an episode-control decision (and print it with ``verbose=2``)."""
         if event.kind == "frozen":
             self.exploration_rate = 0.0
+            if self.prior is not None:
+                self.prior.kept(whole_try=not self._kept_mid_try)
         elif event.kind == "restart":
             self._restart()
         if self.verbose >= 2:
@@ -410,7 +430,7 @@ class QIGMN(StackAlgorithm):
     def _restart(self) -> None:
         """A new estimator, and a new draw of the prior (a new random linear policy)."""
         assert self.episode_control is not None
-        self.policy.set_estimator(self._build_estimator(), self._draw_prior())
+        self._new_model()
         if self._cuts_tries() and self._max_reward <= 0.0:  # its tries begin now in the episodes under way
             self._try_start[:] = self._episode_return
             self._mid_try[:] = self._episode_steps > 0

@@ -502,6 +502,87 @@ def test_a_prior_pickled_before_antithetic_draws_keeps_drawing_blind() -> None:
         np.testing.assert_array_equal(got, np.random.standard_normal((2, 4)) * 2.0)
 
 
+def test_a_prior_pickled_before_flat_episodes_reads_the_raw_map_and_keeps_its_pending_twin() -> None:
+    old = RandomPrior.__new__(RandomPrior)
+    pending = np.arange(8.0).reshape(2, 4)
+    old.__setstate__({"scale": 2.0, "features": None, "antithetic": True, "_pending": pending})
+    np.testing.assert_array_equal(old.draw(2, 4, _SCALING), pending)  # the saved twin, on the raw map
+    assert old.centre is None and old.flat_episodes is None
+    old.episodes_ended(50, span=False)  # no flat_episodes: never flips
+    old.draw(2, 4, _SCALING)
+    assert old.centre is None
+
+
+_SCALING = (np.array([1.0, -2.0, 0.0, 0.5]), np.array([0.5, 4.0, 1.0, 0.25]))  # centre, half per dim
+
+
+def _fresh_draw(seed: int, scale: float = 2.0, shape: tuple[int, int] = (2, 4)) -> np.ndarray:
+    np.random.seed(seed)
+    return np.random.standard_normal(shape) * scale
+
+
+def test_the_map_flips_after_flat_episodes_and_the_antithetic_twin_keeps_its_map() -> None:
+    prior = RandomPrior(2.0, flat_episodes=3)
+    np.random.seed(5)
+    raw = prior.draw(2, 4, _SCALING)
+    assert prior.centre is None
+    np.testing.assert_array_equal(raw, _fresh_draw(5))
+    prior.episodes_ended(2, span=False)  # two flat episodes: not yet
+    prior.draw(2, 4, _SCALING)  # the twin -W, raw
+    assert prior.centre is None
+    prior.episodes_ended(1, span=False)  # the third: the map flips for the next fresh draw
+    np.random.seed(6)
+    scaled = prior.draw(2, 4, _SCALING)
+    np.testing.assert_array_equal(scaled, _fresh_draw(6) / _SCALING[1])  # W / half, per column
+    np.testing.assert_array_equal(prior.centre, _SCALING[0])
+    prior.episodes_ended(3, span=False)  # flips back to raw, but the pending twin stays on its own map
+    np.testing.assert_array_equal(prior.draw(2, 4, _SCALING), -scaled)
+    np.testing.assert_array_equal(prior.centre, _SCALING[0])
+    prior.draw(2, 4, _SCALING)
+    assert prior.centre is None  # the next fresh draw reads the raw map again
+
+
+def test_two_returns_that_differ_settle_the_map_in_use() -> None:
+    prior = RandomPrior(1.0, flat_episodes=2)
+    prior.episodes_ended(2, span=False)  # flipped to scaled
+    prior.episodes_ended(1, span=True)  # a signal: scaled for good
+    prior.episodes_ended(40, span=False)
+    prior.draw(2, 4, _SCALING)
+    np.testing.assert_array_equal(prior.centre, _SCALING[0])
+
+
+def test_a_kept_whole_try_settles_its_map_and_a_kept_mid_episode_try_does_not() -> None:
+    prior = RandomPrior(1.0, flat_episodes=2)
+    prior.episodes_ended(2, span=False)
+    prior.draw(2, 4, _SCALING)  # a scaled model ...
+    prior.kept(whole_try=False)  # ... kept on a try that began mid-episode: no settling
+    prior.episodes_ended(2, span=False)  # so the map still flips (to raw)
+    prior.draw(2, 4, _SCALING)
+    prior.draw(2, 4, _SCALING)
+    assert prior.centre is None
+    prior.episodes_ended(1, span=True)  # the signal settles the first kept model's map, not the present one
+    prior.draw(2, 4, _SCALING)  # the raw draw's twin
+    assert prior.centre is None
+    prior.draw(2, 4, _SCALING)
+    np.testing.assert_array_equal(prior.centre, _SCALING[0])
+
+    whole = RandomPrior(1.0, flat_episodes=2)
+    whole.draw(2, 4, _SCALING)  # a raw model, kept on a whole try: raw for good
+    whole.kept(whole_try=True)
+    whole.episodes_ended(10, span=False)
+    whole.draw(2, 4, _SCALING)
+    whole.draw(2, 4, _SCALING)
+    assert whole.centre is None
+
+
+def test_without_scaling_every_draw_reads_the_raw_map() -> None:
+    prior = RandomPrior(2.0, flat_episodes=1)
+    prior.episodes_ended(1, span=False)
+    np.random.seed(5)
+    np.testing.assert_array_equal(prior.draw(2, 4), _fresh_draw(5))
+    assert prior.centre is None
+
+
 @pytest.mark.parametrize("features", [[1, 4], (4, 1), [5], [0, 1, 2, 3, 4, 5]])
 def test_prior_features_zero_the_unread_columns_and_keep_the_full_draws(features: Any) -> None:
     np.random.seed(7)
@@ -541,6 +622,9 @@ def test_prior_keeps_its_arguments() -> None:
         ({"scale": 1.0, "features": ["a"]}, r"features=\['a'\]"),
         ({"scale": 1.0, "antithetic": 1}, r"antithetic=1: True or False"),
         ({"scale": 1.0, "antithetic": "yes"}, r"antithetic='yes'"),
+        ({"scale": 1.0, "flat_episodes": 0}, r"flat_episodes=0: an integer >= 1 or None"),
+        ({"scale": 1.0, "flat_episodes": 2.5}, r"flat_episodes=2.5"),
+        ({"scale": 1.0, "flat_episodes": True}, r"flat_episodes=True"),
     ],
 )
 def test_prior_bad_arguments_name_themselves(kwargs: dict[str, Any], match: str) -> None:

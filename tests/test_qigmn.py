@@ -936,6 +936,40 @@ def test_prior_is_redrawn_at_a_restart_and_kept_by_save_load(tmp_path: Path) -> 
     np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
 
 
+def test_a_scaled_prior_reads_the_state_centred_and_scaled_by_the_box_bounds(tmp_path: Path) -> None:
+    """On the scaled map the prior term is ``W_a . (s - c) / h`` with c, h the Box's centre and half-width."""
+    model = QIGMN("MountainCar-v0", seed=0, prior={"scale": 3.0, "flat_episodes": 1})
+    assert model.policy.prior_centre is None  # the first model reads the raw map
+    _episode_ends(model, [-200.0, -200.0])  # two flat episodes: a new model per episode, the map flipped
+    low, high = model.observation_space.low.astype(float), model.observation_space.high.astype(float)
+    centre, half = (low + high) / 2, (high - low) / 2
+    np.testing.assert_allclose(model.policy.prior_centre, centre, rtol=1e-12)
+    raw_draw = model.prior_weights_ * half  # the N(0, 3^2) draw itself
+    assert 0.5 < np.std(raw_draw) < 9.0  # a draw left unscaled (std ~3 / half ~ 40-70) would fail this
+    obs = np.random.default_rng(2).uniform(low, high, size=(50, 2)).astype(np.float32)
+    states = obs.astype(np.float64)
+    expected = model.igmn.recall(states, 2) + ((states - centre) / half) @ raw_draw.T
+    np.testing.assert_allclose(model.policy.q_values(obs), expected, rtol=1e-10, atol=1e-10)
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m")
+    np.testing.assert_array_equal(loaded.policy.prior_centre, model.policy.prior_centre)
+    np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
+
+
+def test_the_defaults_flip_the_prior_map_only_while_every_try_returns_the_same() -> None:
+    """MountainCar: every lost try is cut at -111 and none is judged, so after 10 episodes the draws read
+    the scaled state; CartPole: the second episode's return differs from the first, so the map stays raw."""
+    flat = QIGMN("MountainCar-v0", seed=1)
+    flat.learn(10 * 200 + 1)
+    assert not flat.episode_control.has_span and flat.policy.prior_centre is None  # the 10th just ended
+    flat.learn(3 * 200, reset_num_timesteps=False)
+    assert flat.policy.prior_centre is not None
+    varied = QIGMN("CartPole-v1", seed=1)
+    varied.learn(3_000)
+    assert varied.episode_control.has_span and len(varied.ep_info_buffer) > 20
+    assert varied.policy.prior_centre is None
+
+
 def test_prior_features_zero_the_columns_the_prior_does_not_read(tmp_path: Path) -> None:
     """The chosen columns keep the full prior's draws, the others are 0, at setup and at every restart."""
     control = {"freeze_threshold": -100.0, "freeze_window": 1, "restart_episodes": 1}

@@ -9,20 +9,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 
 from sb3_qigmn import QIGMN
-from sb3_qigmn.common import box_bounds
-
-
-def bounds_scaling(space: spaces.Box) -> tuple[np.ndarray, np.ndarray]:
-    """Centre and half-width per flattened dim, (d,) each, so that ``(s - centre) / half`` spans [-1, 1]
-    on every dim bounded on both sides; 0 and 1 on the others (left raw)."""
-    low, high, bounded = box_bounds(space)
-    bounded = bounded & (high > low)
-    centre = np.where(bounded, (np.where(bounded, low, 0.0) + np.where(bounded, high, 0.0)) / 2.0, 0.0)
-    half = np.where(bounded, (np.where(bounded, high, 1.0) - np.where(bounded, low, -1.0)) / 2.0, 1.0)
-    return centre, half
+from sb3_qigmn.common import bounds_scaling  # noqa: F401 (the research scripts import it from here)
 
 
 class CentredPriorQIGMN(QIGMN):
