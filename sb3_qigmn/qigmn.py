@@ -387,11 +387,13 @@ class QIGMN(StackAlgorithm):
         if self.episode_control is None:
             return
         ended = [i for i, info in enumerate(infos) if info.get("episode") is not None]
+        if not ended:  # most steps: no episode ended, so no try ended and nothing is judged
+            return
         # Read before _try_returns clears it: a model kept now on a try begun mid-episode (RandomPrior.kept).
-        self._kept_mid_try = bool(self._mid_try[ended].any()) if self._cuts_tries() else False
+        self._kept_mid_try = self._cuts_tries() and bool(self._mid_try[ended].any())
         for event in self.episode_control.end_episodes(self._try_returns(infos)):
             self._on_event(event)
-        if self.prior is not None and ended:
+        if self.prior is not None:
             self.prior.episodes_ended(len(ended), self.episode_control.has_span)
 
     _kept_mid_try = False  # set per call of _update_info_buffer

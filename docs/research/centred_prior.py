@@ -19,6 +19,9 @@ class CentredPriorQIGMN(QIGMN):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._centre: np.ndarray | float = 0.0
+        # The defaults' prior when these experiments ran: the raw map only (the product's flat_episodes
+        # since then draws on the scaled map itself, which these subclasses do by hand).
+        kwargs.setdefault("prior", {"scale": 10.0})
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:

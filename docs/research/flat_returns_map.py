@@ -1,4 +1,4 @@
-"""Experiment (not in the product): the prior's map changes only while the tries tell models nothing apart.
+"""Experiment (adopted, see below): the prior's map changes only while the tries tell models nothing apart.
 
 The three map variants before this one (``mixed_prior_map.py``, ``bandit_prior_map.py``) gave the state
 scaled by its bounds a share of the tries on every task: it bought MountainCar solves and cost Acrobot's
@@ -6,9 +6,14 @@ first-100 return every time. Here the signal is the one the episode control alre
 the judged returns. While no two judged tries have returned differently (on MountainCar and Acrobot,
 every lost try is cut at the same return and none is judged; on CartPole and LunarLander the second
 episode already differs), the draws say nothing about which prior is better, so after every
-``flat_episodes`` training episodes with no span the map flips (raw, then scaled, then raw ...). Once a
-span appears, the map in use then is kept for good. A task whose returns differ from the second episode
+``flat_episodes`` training episodes with no signal the map flips (raw, then scaled, then raw ...). The
+first signal settles it (the class docstring has the rule; two simpler rules tried first are in
+tuning.md, "Flat returns"). A task whose returns differ from the second episode
 on is run exactly as the defaults run it.
+
+Adopted: the product's ``RandomPrior(flat_episodes=10)`` (the default prior since 2026-12-20) implements
+this class's rule, and reran its tuning rows identically (seeds 2274-2289, MountainCar strong engine and
+Acrobot heavy link). This file stays as the record of the runs (docs/research/tuning.md, "Flat returns").
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class flat_returns_map.FlatReturnsMapQIGMN \\
         --env sb3_qigmn_tune/MountainCarStrongEngine-v0 --seeds 2274-2289 --max-episodes 300 --workers 2 --full '{}'

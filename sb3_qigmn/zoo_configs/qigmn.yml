@@ -15,6 +15,7 @@ CartPole-v1:
   prior:
     scale: 10.0
     antithetic: false
+    flat_episodes: 10
 
 CartPole-v0:
   # Differs from the defaults: the CartPole-v1 entry (blind prior draws included) at CartPole-v0's threshold, with a stack of its episode length (200)
@@ -31,6 +32,7 @@ CartPole-v0:
   prior:
     scale: 10.0
     antithetic: false
+    flat_episodes: 10
 
 Acrobot-v1:
   # Differs from the defaults: a prior on the first joint's velocity alone (features [4], scale 30), the paper's separate Q rate and LIFO pass, imputation and its own thaw (tuning.md, Acrobot-v1 sweeps: 60/60 solved, median 0, on seeds 1959-2018); it cuts lost tries as the defaults do (tuning.md, "Lost tries": first-100 -91.6 against -99.4 on seeds 2209-2224)
@@ -50,5 +52,6 @@ Acrobot-v1:
   prior:
     scale: 30.0
     features: [4]
+    flat_episodes: 10
   igmn_kwargs:
     missing_covariance: impute
