@@ -956,6 +956,17 @@ def test_a_scaled_prior_reads_the_state_centred_and_scaled_by_the_box_bounds(tmp
     np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
 
 
+@pytest.mark.parametrize("mid_episode", [False, True])
+def test_a_model_kept_on_a_try_begun_mid_episode_does_not_settle_the_prior_map(mid_episode: bool) -> None:
+    model = QIGMN("MountainCar-v0", seed=0, prior={"scale": 1.0, "flat_episodes": 2})
+    _episode_ends(model, [])  # builds SB3's episode buffers
+    model._mid_try[:] = mid_episode  # the present model began its try in the episode under way (or with it)
+    _episode_ends(model, [-50.0])  # its try returns -50 >= -110: kept
+    assert model.frozen_
+    assert model.prior._settled is not mid_episode  # a whole try settles the map at once
+    assert model.prior._first_kept is False  # the kept model read the raw map either way
+
+
 def test_the_defaults_flip_the_prior_map_only_while_every_try_returns_the_same() -> None:
     """MountainCar: every lost try is cut at -111 and none is judged, so after 10 episodes the draws read
     the scaled state; CartPole: the second episode's return differs from the first, so the map stays raw."""

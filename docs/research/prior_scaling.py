@@ -65,24 +65,35 @@ def probe(env_id: str, threshold: float, draws: int, rng: np.random.Generator, r
         returns = np.array(
             [greedy_return(env, rng.standard_normal(shape), features, reset_seed + i) for i in range(draws)]
         )
-        print(
-            f"| {env_id} | {name} | {returns.mean():.1f} | {np.median(returns):.1f} | "
-            f"{np.quantile(returns, 0.9):.1f} | {returns.max():.1f} | {np.mean(returns >= threshold):.3f} |",
-            flush=True,
-        )
+        print_row(env_id, name, returns, threshold)
     env.close()
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--draws", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=2225, help="seed of the draws; episode i resets with 10 * seed + i")
+def print_row(env_id: str, name: str, returns: np.ndarray, threshold: float) -> None:
+    """One markdown row: mean, median, 90th percentile, best, fraction of ``returns`` at ``threshold``."""
+    print(
+        f"| {env_id} | {name} | {returns.mean():.1f} | {np.median(returns):.1f} | "
+        f"{np.quantile(returns, 0.9):.1f} | {returns.max():.1f} | {np.mean(returns >= threshold):.3f} |",
+        flush=True,
+    )
+
+
+def probe_args(doc: str, draws: int, seed: int, column: str) -> tuple[argparse.Namespace, dict[str, float]]:
+    """The probes' command line (``--draws``, ``--seed``, ``--envs``), the tuning variants registered, their
+    thresholds, and the table's header (``column`` names the second column) printed."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--draws", type=int, default=draws)
+    parser.add_argument("--seed", type=int, default=seed, help="seed of the draws; episode i resets with 10 * seed + i")
     parser.add_argument("--envs", nargs="*", default=[t.env_id for t in TUNING_TASKS])
     args = parser.parse_args()
     register_tasks()
-    thresholds = {t.env_id: t.threshold for t in TUNING_TASKS}
-    print("| task | map | mean | median | 90th percentile | best | reached the threshold |")
+    print(f"| task | {column} | mean | median | 90th percentile | best | reached the threshold |")
     print("|---|---|---|---|---|---|---|")
+    return args, {t.env_id: t.threshold for t in TUNING_TASKS}
+
+
+def main() -> None:
+    args, thresholds = probe_args(__doc__, 200, 2225, "map")
     for env_id in args.envs:
         probe(env_id, thresholds[env_id], args.draws, np.random.default_rng(args.seed), 10 * args.seed)
 
