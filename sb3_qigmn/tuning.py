@@ -28,6 +28,7 @@ from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.utils import ALGOS
 
 from sb3_qigmn.evaluation import SOLVE_THRESHOLDS, EpisodeRecorder, censored_episodes_before_solve
+from sb3_qigmn.qigmn import DEFAULT_PRIOR
 
 __all__ = ["HeartbeatStorage", "TuningExperimentManager", "TuningOptions", "is_database_url", "merge_draw"]
 
@@ -92,8 +93,9 @@ def merge_draw(config: dict[str, Any], draw: dict[str, Any]) -> dict[str, Any]:
 
     The zoo merges a draw with ``dict.update``, so a drawn ``prior: {scale: 3}`` would drop the config's
     ``prior: {features: [4]}``. Here each nested draw keeps the config's other keys. A nested draw for a
-    dict the config does not have is dropped, except ``prior`` (valid on its own): an ``episode_control``
-    needs the config's threshold, which a search over several envs cannot draw.
+    dict the config does not have is dropped, except ``prior``, laid over QIGMN's default prior (so a drawn
+    scale keeps the default's other keys, as it keeps a config's): an ``episode_control`` needs the
+    config's threshold, which a search over several envs cannot draw.
     """
     merged: dict[str, Any] = {}
     for key, value in draw.items():
@@ -102,7 +104,7 @@ def merge_draw(config: dict[str, Any], draw: dict[str, Any]) -> dict[str, Any]:
         elif isinstance(config.get(key), dict):
             merged[key] = {**config[key], **value}
         elif key == "prior":
-            merged[key] = value
+            merged[key] = {**DEFAULT_PRIOR, **value}
     return merged
 
 

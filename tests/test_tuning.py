@@ -116,8 +116,8 @@ def test_merge_draw_keeps_the_config_keys_of_nested_dicts() -> None:
         "prior": {"scale": 3.0, "features": [4]},
         "episode_control": {"freeze_threshold": -100.0, "freeze_window": 2},
     }
-    # A config without an episode control cannot take a freeze window; a prior stands on its own.
-    assert merge_draw({}, draw) == {"beta": 0.2, "prior": {"scale": 3.0}}
+    # A config without an episode control cannot take a freeze window; a prior is laid over the default's.
+    assert merge_draw({}, draw) == {"beta": 0.2, "prior": {"scale": 3.0, "flat_episodes": 10}}
 
 
 def test_is_database_url() -> None:
