@@ -7,6 +7,9 @@ died stays RUNNING for ever, and it scores a trial by one greedy evaluation. The
 
 - builds Optuna's ``RDBStorage`` for a database URL with a heartbeat, and a
   ``RetryHeartbeatStaleTrialCallback`` that fails a stale trial and queues it again with its parameters;
+- with ``--max-total-trials``, keeps a worker that finds the study full while other trials still run
+  until those end or go stale, so that a dead worker's trial, which counts as running, is retried
+  rather than left RUNNING with the study one trial short;
 - lays nested dicts the sampler draws (``prior``, ``episode_control``, ``igmn_kwargs``) over the
   config's dicts instead of replacing them;
 - with ``objective="episodes"``, scores a trial by Gym's episodes-before-solve over several seeds.
@@ -16,6 +19,8 @@ from __future__ import annotations
 
 import os
 import socket
+import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -23,6 +28,7 @@ from typing import Any
 import numpy as np
 import optuna
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.trial import TrialState
 from rl_zoo3 import hyperparams_opt
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.utils import ALGOS
@@ -78,13 +84,30 @@ class HeartbeatStorage(RDBStorage):
         return self.url
 
 
+class CountingRetryCallback(RetryHeartbeatStaleTrialCallback):
+    """Optuna's retry of a stale trial, counting the retries this process queued.
+
+    Optuna runs the callback only in the process whose ``fail_stale_trials`` failed the trial, so the
+    count says which worker owns the queued retry (and runs it: two workers that both ran it would
+    add a trial past ``--max-total-trials``).
+    """
+
+    def __init__(self, max_retry: int | None = None, inherit_intermediate_values: bool = False) -> None:
+        super().__init__(max_retry, inherit_intermediate_values)
+        self.queued = 0
+
+    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
+        super().__call__(study, trial)
+        self.queued += 1
+
+
 def heartbeat_storage(url: str, options: TuningOptions) -> HeartbeatStorage:
     """The RDBStorage of ``url`` with a heartbeat and the retry of stale trials."""
     return HeartbeatStorage(
         url,
         heartbeat_interval=options.heartbeat_interval,
         grace_period=options.grace_period,
-        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=options.max_retry),
+        heartbeat_stale_trial_callback=CountingRetryCallback(max_retry=options.max_retry),
     )
 
 
@@ -125,6 +148,35 @@ class TuningExperimentManager(ExperimentManager):
         if is_database_url(self.storage):
             self.storage = heartbeat_storage(self.storage, self.options)  # type: ignore[assignment]
         super().hyperparameters_optimization()
+        while self._retry_queued_here():
+            super().hyperparameters_optimization()  # counts the study again and runs the queued retry
+
+    def _retry_queued_here(self) -> bool:
+        """Once this worker's search has ended: while other trials still run, fail those whose heartbeat
+        went stale; True when this worker queued a retry of one (it then runs it).
+
+        rl_zoo3 counts RUNNING trials towards ``--max-total-trials``, so a dead worker's trial fills the
+        study's last place and the live workers stop before its heartbeat goes stale. The wait is bounded
+        by the grace period and two heartbeats: a trial dead when it began is stale by then, and a trial
+        still beating then is alive (its own worker completes it).
+        """
+        storage = self.storage
+        if not isinstance(storage, HeartbeatStorage) or self.max_total_trials is None:
+            return False
+        callback = storage.heartbeat_stale_trial_callback
+        assert isinstance(callback, CountingRetryCallback)
+        study = optuna.load_study(study_name=self.study_name, storage=storage)
+        queued = callback.queued
+        interval = float(self.options.heartbeat_interval)
+        deadline = time.monotonic() + self.options.grace_period + 2 * interval
+        while study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)) and time.monotonic() < deadline:
+            with warnings.catch_warnings():  # Optuna marks it experimental; optimize() calls it as well
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                optuna.storages.fail_stale_trials(study)
+            if callback.queued > queued:
+                return True
+            time.sleep(min(interval, max(0.0, deadline - time.monotonic())))
+        return False
 
     def objective(self, trial: optuna.Trial) -> float:
         # Which worker ran a trial (for a study shared by several processes or machines).

@@ -68,9 +68,12 @@ def _running_trial_of(study: optuna.Study, pid: int) -> optuna.trial.FrozenTrial
 
 
 @pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning")
-def test_a_postgres_study_loses_no_trial_to_a_killed_worker(tmp_path: Path) -> None:
+# 3 trials for 3 workers: the dead worker's trial fills the study's last place, so no live worker starts
+# another trial (where Optuna itself would fail the stale one); they must wait for it to go stale.
+@pytest.mark.parametrize("n_trials", [8, 3])
+def test_a_postgres_study_loses_no_trial_to_a_killed_worker(tmp_path: Path, n_trials: int) -> None:
     url = _postgres_url()
-    name, n_trials = f"kill-{uuid.uuid4().hex[:8]}", 8
+    name = f"kill-{uuid.uuid4().hex[:8]}"
     workers = [_worker(url, name, n_trials, tmp_path, i) for i in range(3)]
     try:
         victim = workers[0]

@@ -32,7 +32,10 @@ class HeldThresholdControl(EpisodeControl):
 
 
 class HeldThresholdQIGMN(QIGMN):
-    """QIGMN whose ``episode_control="auto"`` is :class:`HeldThresholdControl`."""
+    """QIGMN whose ``episode_control="auto"`` is :class:`HeldThresholdControl` (without the lost-try cut,
+    as measured in the session of 2026-12-18, third)."""
+
+    cut_lost_tries = False
 
     def _resolve_episode_control(self) -> None:
         was_auto = is_auto(self.episode_control)
@@ -44,4 +47,17 @@ class HeldThresholdQIGMN(QIGMN):
                 freeze_window=default.freeze_window,
                 span_tolerance=default.span_tolerance,
                 restart_episodes=default.restart_episodes,
+                cut_lost_tries=self.cut_lost_tries and default.cut_lost_tries,
             )
+
+
+class HeldThresholdCutQIGMN(HeldThresholdQIGMN):
+    """:class:`HeldThresholdQIGMN` with the defaults of 2026-12-20: lost tries cut (``cut_lost_tries``)
+    and the flat-returns prior map. The held threshold was first measured before the cut existed, when
+    the search after a thaw cost whole -500 episodes on Acrobot.
+
+        PYTHONPATH=docs/research python benchmarks/sweep.py --model-class held_threshold.HeldThresholdCutQIGMN \
+            --env sb3_qigmn_tune/AcrobotHeavyLink-v1 --seeds 2306-2321 --max-episodes 300 --workers 2 --full '{}'
+    """
+
+    cut_lost_tries = True
