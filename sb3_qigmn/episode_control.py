@@ -54,9 +54,12 @@ class EpisodeControl:
         since the freeze falls below ``freeze_threshold - unfreeze_margin / sqrt(n)``: a few bad episodes
         do not thaw a policy that holds on average, a policy frozen on one lucky episode is caught in the
         end. The episode that froze the model is not in that mean. None: off.
-    :param span_tolerance: once frozen, learning also resumes when the mean of the returns played since the
-        freeze falls below ``freeze_threshold - span_tolerance * span``: the span of the returns seen makes
-        the rule scale-free (a CartPole return and a LunarLander return need no margin of their own). With
+    :param span_tolerance: once frozen, learning also resumes when the mean of the ``n`` returns played
+        since the freeze falls below ``freeze_threshold - span_tolerance * span / sqrt(n)``: the span of the
+        returns seen makes the rule scale-free (a CartPole return and a LunarLander return need no margin
+        of their own), and the allowance shrinks as the spell grows, so a model kept on a lucky episode
+        whose mean stays below the threshold is left in the end (Gym's 100-episode criterion is then out
+        of its reach; docs/research/tuning.md, "A kept model must hold a published threshold"). With
         ``freeze_threshold=None`` it also sets the threshold (above), and the thaw compares the mean of the
         ``n`` returns played frozen with ``best - span_tolerance * span / sqrt(n)``; required then. None: off.
     :param restart_episodes: after this many training episodes in a row that end unfrozen, the algorithm
@@ -223,7 +226,7 @@ class EpisodeControl:
         if reason is None and self.span_tolerance is not None and self._spell:
             spell_mean = float(np.mean(self._spell))
             if self.freeze_threshold is not None:
-                floor = self.freeze_threshold - self._span_allowance()
+                floor = self.freeze_threshold - self._span_allowance() / math.sqrt(len(self._spell))
             else:
                 floor = self._adaptive_floor()
             if spell_mean < floor:

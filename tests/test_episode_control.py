@@ -150,19 +150,29 @@ def test_either_thaw_rule_thaws() -> None:
 # ---------------------------------------------------------------------------
 def test_span_thaw_below_the_threshold_less_a_share_of_the_span() -> None:
     control = EpisodeControl(100.0, freeze_window=1, span_tolerance=0.1)
-    # Returns 0 then 100: frozen at 100 (span 100, so the thaw floor is 100 - 0.1 * 100 = 90).
+    # Returns 0 then 100: frozen at 100 (span 100, so after n frozen returns the floor is 100 - 10 / sqrt(n)).
     assert _one_at_a_time(control, [0.0, 100.0]) == [[], ["frozen"]]
-    # Played frozen: 95 (mean 95 >= 90), 84 (mean 89.5 < 90): thawed on the second.
-    assert _one_at_a_time(control, [95.0, 84.0]) == [[], ["unfrozen"]]
+    # Played frozen: 95 (mean 95 >= 90), 86 (mean 90.5 < 100 - 10 / sqrt(2) = 92.93): thawed on the second.
+    assert _one_at_a_time(control, [95.0, 86.0]) == [[], ["unfrozen"]]
     assert not control.frozen and control._spell == []
 
 
-def test_span_thaw_floor_widens_with_the_span() -> None:
+def test_span_thaw_floor_widens_with_the_span_and_closes_in_with_the_spell() -> None:
     control = EpisodeControl(100.0, freeze_window=1, span_tolerance=0.1)
     assert _one_at_a_time(control, [-200.0, 100.0]) == [[], ["frozen"]]
-    # Span 300: the floor is 100 - 30 = 70; a spell mean of 75 holds, one of (75 + 60) / 2 = 67.5 does not.
-    assert _one_at_a_time(control, [75.0]) == [[]]
-    assert _one_at_a_time(control, [60.0]) == [["unfrozen"]]
+    # Span 300: after n frozen returns the floor is 100 - 30 / sqrt(n): 70, then 78.79, then 82.68.
+    assert _one_at_a_time(control, [75.0, 85.0]) == [[], []]  # means 75 >= 70, 80 >= 78.79
+    assert control.frozen
+    # A model that earns 85, below the threshold, is left once the floor passes its mean.
+    assert _one_at_a_time(control, [85.0]) == [["unfrozen"]]  # n = 3: mean 81.67 < 82.68
+
+
+def test_a_model_that_holds_the_threshold_on_average_is_kept_for_good() -> None:
+    control = EpisodeControl(100.0, freeze_window=1, span_tolerance=0.1)
+    assert _one_at_a_time(control, [-200.0, 100.0]) == [[], ["frozen"]]
+    # Its returns swing about the threshold, but their mean never falls below it less the allowance.
+    assert _one_at_a_time(control, [90.0, 110.0] * 50) == [[]] * 100
+    assert control.frozen
 
 
 def test_adaptive_threshold_by_hand() -> None:
