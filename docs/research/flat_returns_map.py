@@ -13,7 +13,8 @@ on is run exactly as the defaults run it.
 
 Adopted: the product's ``RandomPrior(flat_episodes=10)`` (the default prior since 2026-12-20) implements
 this class's rule, and reran its tuning rows identically (seeds 2274-2289, MountainCar strong engine and
-Acrobot heavy link). This file stays as the record of the runs (docs/research/tuning.md, "Flat returns").
+Acrobot heavy link). This file stays as the record of the runs (docs/research/tuning.md, "Flat returns");
+they were made before the held thaw was adopted (commit eae3590 reproduces them).
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class flat_returns_map.FlatReturnsMapQIGMN \\
         --env sb3_qigmn_tune/MountainCarStrongEngine-v0 --seeds 2274-2289 --max-episodes 300 --workers 2 --full '{}'
