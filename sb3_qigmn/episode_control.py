@@ -357,9 +357,7 @@ class RandomPrior:
                 f"{state_dim} dims (indices 0 to {state_dim - 1})"
             )
 
-    def draw(
-        self, n_actions: int, state_dim: int, scaling: tuple[np.ndarray, np.ndarray] | None = None
-    ) -> np.ndarray:
+    def draw(self, n_actions: int, state_dim: int, scaling: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """``W``, shape (n_actions, state_dim): from numpy's global generator (which SB3 seeds), or with
         ``antithetic`` every second time the negation of the draw before (on the same map). On the scaled
         map it is ``W / half`` and :attr:`centre` is set (else None).
