@@ -55,7 +55,7 @@ class EpisodeControl:
         do not thaw a policy that holds on average, a policy frozen on one lucky episode is caught in the
         end. The episode that froze the model is not in that mean. None: off.
     :param span_tolerance: once frozen, learning also resumes when the mean of the ``n`` returns played
-        since the freeze falls below ``freeze_threshold - span_tolerance * span / sqrt(n)``: the span of the
+        since the freeze falls below ``freeze_threshold - span_tolerance * span / n ** 0.25``: the span of the
         returns seen makes the rule scale-free (a CartPole return and a LunarLander return need no margin
         of their own), and the allowance shrinks as the spell grows, so a model kept on a lucky episode
         whose mean stays below the threshold is left in the end (Gym's 100-episode criterion is then out
@@ -226,7 +226,9 @@ class EpisodeControl:
         if reason is None and self.span_tolerance is not None and self._spell:
             spell_mean = float(np.mean(self._spell))
             if self.freeze_threshold is not None:
-                floor = self.freeze_threshold - self._span_allowance() / math.sqrt(len(self._spell))
+                # The fourth root: against sqrt(n), the same solves on the tuning seeds, and a model is left
+                # later, so less of the training return goes to searching (tuning.md, "A kept model must hold a published threshold, again").
+                floor = self.freeze_threshold - self._span_allowance() / len(self._spell) ** 0.25
             else:
                 floor = self._adaptive_floor()
             if spell_mean < floor:

@@ -150,9 +150,9 @@ def test_either_thaw_rule_thaws() -> None:
 # ---------------------------------------------------------------------------
 def test_span_thaw_below_the_threshold_less_a_share_of_the_span() -> None:
     control = EpisodeControl(100.0, freeze_window=1, span_tolerance=0.1)
-    # Returns 0 then 100: frozen at 100 (span 100, so after n frozen returns the floor is 100 - 10 / sqrt(n)).
+    # Returns 0 then 100: frozen at 100 (span 100, so after n frozen returns the floor is 100 - 10 / n**0.25).
     assert _one_at_a_time(control, [0.0, 100.0]) == [[], ["frozen"]]
-    # Played frozen: 95 (mean 95 >= 90), 86 (mean 90.5 < 100 - 10 / sqrt(2) = 92.93): thawed on the second.
+    # Played frozen: 95 (mean 95 >= 90), 86 (mean 90.5 < 100 - 10 / 2**0.25 = 91.59): thawed on the second.
     assert _one_at_a_time(control, [95.0, 86.0]) == [[], ["unfrozen"]]
     assert not control.frozen and control._spell == []
 
@@ -160,11 +160,16 @@ def test_span_thaw_below_the_threshold_less_a_share_of_the_span() -> None:
 def test_span_thaw_floor_widens_with_the_span_and_closes_in_with_the_spell() -> None:
     control = EpisodeControl(100.0, freeze_window=1, span_tolerance=0.1)
     assert _one_at_a_time(control, [-200.0, 100.0]) == [[], ["frozen"]]
-    # Span 300: after n frozen returns the floor is 100 - 30 / sqrt(n): 70, then 78.79, then 82.68.
-    assert _one_at_a_time(control, [75.0, 85.0]) == [[], []]  # means 75 >= 70, 80 >= 78.79
-    assert control.frozen
-    # A model that earns 85, below the threshold, is left once the floor passes its mean.
-    assert _one_at_a_time(control, [85.0]) == [["unfrozen"]]  # n = 3: mean 81.67 < 82.68
+    # Span 300: after n frozen returns the floor is 100 - 30 / n**0.25 (70 at n = 1). A model that earns 85,
+    # below the threshold, after a first 75, is left once the floor passes its mean: by hand at n = 14
+    # (mean 84.29 < 84.49; at n = 13, 84.23 >= 84.20).
+    spell = [75.0] + [85.0] * 20
+    means = np.cumsum(spell) / np.arange(1, len(spell) + 1)
+    floors = 100.0 - 30.0 / np.arange(1, len(spell) + 1) ** 0.25
+    n_thaw = int(np.argmax(means < floors)) + 1
+    assert n_thaw == 14
+    events = _one_at_a_time(control, spell[:n_thaw])
+    assert events == [[]] * (n_thaw - 1) + [["unfrozen"]]
 
 
 def test_a_model_that_holds_the_threshold_on_average_is_kept_for_good() -> None:
