@@ -153,12 +153,15 @@ class TuningExperimentManager(ExperimentManager):
 
     def _retry_queued_here(self) -> bool:
         """Once this worker's search has ended: while other trials still run, fail those whose heartbeat
-        went stale; True when this worker queued a retry of one (it then runs it).
+        went stale; True when this worker queued the retry of one and no other trial runs (it then runs it).
 
         rl_zoo3 counts RUNNING trials towards ``--max-total-trials``, so a dead worker's trial fills the
         study's last place and the live workers stop before its heartbeat goes stale. The wait is bounded
         by the grace period and two heartbeats: a trial dead when it began is stale by then, and a trial
-        still beating then is alive (its own worker completes it).
+        still beating then is alive. A live worker that is still running a trial takes a queued retry
+        itself when that trial ends (Optuna hands out WAITING trials first, and rl_zoo3 does not count
+        them), so the retry is run here only once no trial has run for a heartbeat: two workers that
+        both ran it would add a trial past the total.
         """
         storage = self.storage
         if not isinstance(storage, HeartbeatStorage) or self.max_total_trials is None:
@@ -169,14 +172,19 @@ class TuningExperimentManager(ExperimentManager):
         queued = callback.queued
         interval = float(self.options.heartbeat_interval)
         deadline = time.monotonic() + self.options.grace_period + 2 * interval
-        while study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)) and time.monotonic() < deadline:
+        quiet = 0  # polls in a row that saw no running trial
+        # A second quiet poll only when this worker queued a retry: a worker that queued none is done
+        # at once when nothing runs (the common end of a search).
+        while quiet < (2 if callback.queued > queued else 1) and time.monotonic() < deadline:
             with warnings.catch_warnings():  # Optuna marks it experimental; optimize() calls it as well
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 optuna.storages.fail_stale_trials(study)
-            if callback.queued > queued:
-                return True
-            time.sleep(min(interval, max(0.0, deadline - time.monotonic())))
-        return False
+            quiet = quiet + 1 if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)) else 0
+            if quiet < (2 if callback.queued > queued else 1):
+                time.sleep(min(interval, max(0.0, deadline - time.monotonic())))
+        if quiet < 2 or callback.queued == queued:
+            return False
+        return bool(study.get_trials(deepcopy=False, states=(TrialState.WAITING,)))
 
     def objective(self, trial: optuna.Trial) -> float:
         # Which worker ran a trial (for a study shared by several processes or machines).
