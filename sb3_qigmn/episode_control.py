@@ -227,7 +227,8 @@ class EpisodeControl:
             spell_mean = float(np.mean(self._spell))
             if self.freeze_threshold is not None:
                 # The fourth root: against sqrt(n), the same solves on the tuning seeds, and a model is left
-                # later, so less of the training return goes to searching (tuning.md, "A kept model must hold a published threshold, again").
+                # later, so less of the training return goes to searching (tuning.md, "A kept model must
+                # hold a published threshold, again").
                 floor = self.freeze_threshold - self._span_allowance() / len(self._spell) ** 0.25
             else:
                 floor = self._adaptive_floor()

@@ -389,23 +389,22 @@ class QIGMN(StackAlgorithm):
         ended = [i for i, info in enumerate(infos) if info.get("episode") is not None]
         if not ended:  # most steps: no episode ended, so no try ended and nothing is judged
             return
-        # Read before _try_returns clears it: a model kept now on a try begun mid-episode (RandomPrior.kept).
-        self._kept_mid_try = self._cuts_tries() and bool(self._mid_try[ended].any())
-        for event in self.episode_control.end_episodes(self._try_returns(infos)):
+        # Read before _try_returns clears it: whether the tries that ended began mid-episode.
+        whole_try = not (self._cuts_tries() and bool(self._mid_try[ended].any()))
+        for event in self.episode_control.end_episodes(self._try_returns(infos, ended)):
+            if event.kind == "frozen" and self.prior is not None:
+                self.prior.kept(whole_try)  # before a restart event replaces the kept model
             self._on_event(event)
         if self.prior is not None:
             self.prior.episodes_ended(len(ended), self.episode_control.has_span)
 
-    _kept_mid_try = False  # set per call of _update_info_buffer
-
-    def _try_returns(self, infos: list[dict[str, Any]]) -> list[float]:
-        """The returns of the tries that ended with this step's episodes, in env order.
+    def _try_returns(self, infos: list[dict[str, Any]], ended: list[int]) -> list[float]:
+        """The returns of the tries that ended with this step's episodes (envs ``ended``), in env order.
 
         Without ``cut_lost_tries`` a try is the episode (Monitor's return). With it, a try that began
         mid-episode counts only its own part, and one that the time limit cut short is left out (its
         model plays the next episode whole: a short try would pass a cost threshold unearned).
         """
-        ended = [i for i, info in enumerate(infos) if info.get("episode") is not None]
         if not self._cuts_tries():
             return [float(infos[i]["episode"]["r"]) for i in ended]
         returns = []
@@ -422,8 +421,6 @@ class QIGMN(StackAlgorithm):
         """Act on an episode-control decision (and print it with ``verbose=2``)."""
         if event.kind == "frozen":
             self.exploration_rate = 0.0
-            if self.prior is not None:
-                self.prior.kept(whole_try=not self._kept_mid_try)
         elif event.kind == "restart":
             self._restart()
         if self.verbose >= 2:

@@ -173,16 +173,20 @@ class TuningExperimentManager(ExperimentManager):
         interval = float(self.options.heartbeat_interval)
         deadline = time.monotonic() + self.options.grace_period + 2 * interval
         quiet = 0  # polls in a row that saw no running trial
-        # A second quiet poll only when this worker queued a retry: a worker that queued none is done
-        # at once when nothing runs (the common end of a search).
-        while quiet < (2 if callback.queued > queued else 1) and time.monotonic() < deadline:
+
+        def settled() -> bool:
+            # A second quiet poll only when this worker queued a retry: a worker that queued none is done
+            # at once when nothing runs (the common end of a search).
+            return quiet >= (2 if callback.queued > queued else 1)
+
+        while not settled() and time.monotonic() < deadline:
             with warnings.catch_warnings():  # Optuna marks it experimental; optimize() calls it as well
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 optuna.storages.fail_stale_trials(study)
             quiet = quiet + 1 if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)) else 0
-            if quiet < (2 if callback.queued > queued else 1):
+            if not settled():
                 time.sleep(min(interval, max(0.0, deadline - time.monotonic())))
-        if quiet < 2 or callback.queued == queued:
+        if not settled() or callback.queued == queued:
             return False
         return bool(study.get_trials(deepcopy=False, states=(TrialState.WAITING,)))
 
