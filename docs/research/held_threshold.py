@@ -14,8 +14,8 @@ and the search goes on.
 The defaults adopted the rule on 2026-12-20 (commit 00c770c, with ``sqrt(n)``), then with ``n ** 0.25``
 (tuning.md, "A kept model must hold a published threshold, again"). These classes divide the
 product's allowance once more, so they reproduce their rows only at a commit before 00c770c (889c1d1);
-the rows of ``sqrt(n)`` and ``n ** 0.25`` as defaults are ``sb3_qigmn.QIGMN`` at 00c770c and at the
-commit that took the fourth root.
+the rows of ``sqrt(n)`` and ``n ** 0.25`` as defaults are ``sb3_qigmn.QIGMN`` at 00c770c and at
+f1ffa3e.
 """
 
 from __future__ import annotations

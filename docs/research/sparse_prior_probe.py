@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from prior_scaling import greedy_return, print_row, probe_args  # noqa: E402
+from prior_scaling import feature_maps, greedy_return, print_row, probe_args  # noqa: E402
 
 
 def sparse_draw(rng: np.random.Generator, n_actions: int, dim: int, k: int | None) -> np.ndarray:
@@ -34,9 +34,9 @@ def probe(env_id: str, threshold: float, draws: int, seed: int, ks: list[int | N
     """Print one row per ``k``: the returns of ``draws`` random sparse linear greedy policies."""
     env = gym.make(env_id)
     n_actions, dim = int(env.action_space.n), env.observation_space.shape[0]
+    raw = feature_maps(env.observation_space)["raw"]
     for k in ks:
         rng = np.random.default_rng(seed)
-        raw = lambda s: np.asarray(s, dtype=np.float64)  # noqa: E731
         returns = np.array(
             [greedy_return(env, sparse_draw(rng, n_actions, dim, k), raw, 10 * seed + i) for i in range(draws)]
         )
