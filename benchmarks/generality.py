@@ -135,6 +135,10 @@ TUNING_TASKS: tuple[Task, ...] = (
         _cartpole(length=0.3, masspole=0.05), 500, publishes_threshold=False,
     ),
     Task(
+        "sb3_qigmn_tune/CartPoleLightCart-v1", "CartPole-v1", 475.0, "cart 0.5 heavy (1.0); no threshold",
+        _cartpole(masscart=0.5), 500, publishes_threshold=False,
+    ),
+    Task(
         "sb3_qigmn_tune/CartPoleStrongPush-v1", "CartPole-v1", 475.0, "push force 15",
         _cartpole(force_mag=15.0), 500,
     ),

@@ -45,7 +45,8 @@ class EpisodeControl:
         reaches it, exploration stops and the estimator is no longer updated. None: a threshold read from
         the returns themselves, for a task that publishes none: the best training return so far less
         ``span_tolerance`` times the span (best - worst) of the training returns so far; no freeze while
-        that span is 0 (every episode alike says nothing about which model is better).
+        that span is 0 (every episode alike says nothing about which model is better). When the algorithm
+        knows the best return reachable (:attr:`return_ceiling`), it counts as a return seen.
     :param freeze_window: number of training episodes in that mean.
     :param unfreeze_threshold: once frozen, learning (and exploration) resume when the mean of the last
         ``freeze_window`` training returns falls below it; below ``freeze_threshold``. None: a freeze is
@@ -74,6 +75,11 @@ class EpisodeControl:
         episode whole. Needs ``restart_episodes=1`` (a lost try ends its model). False: every try is
         a whole episode.
     """
+
+    # The best return reachable, when the algorithm can tell it from what the task publishes and pays (a
+    # reward c > 0 on every step and a time limit T: c * T); None: unknown. Read only by the adaptive
+    # threshold. A class attribute, so an EpisodeControl pickled before it existed reads None.
+    return_ceiling: float | None = None
 
     def __init__(
         self,
@@ -206,6 +212,11 @@ class EpisodeControl:
 
     def _judge(self) -> EpisodeEvent | None:
         """Freeze on the mean of the last ``freeze_window`` returns; thaw by either rule."""
+        if self.freeze_threshold is None and self.return_ceiling is not None:
+            # The ceiling as a return seen: a plateau below it (a pole that falls after 150-400 steps) is
+            # not the best there is, so it is neither kept nor held as the bar (tuning.md, "Survival
+            # tasks without a threshold").
+            self._best = max(self._best, self.return_ceiling)
         threshold = self.threshold
         if not self.frozen:
             mean = self._mean_of_last()

@@ -133,6 +133,11 @@ class QIGMN(StackAlgorithm):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"IGMNPolicy": IGMNPolicy}
     policy: IGMNPolicy
+    # The reward per step that every episode so far paid (return / length), nan once two differ, None
+    # before any; and the env's spec.max_episode_steps (read at each learn()). Class attributes, so a
+    # model saved before they existed loads with them unknown.
+    _reward_rate: float | None = None
+    _time_limit: int | None = None
 
     def __init__(
         self,
@@ -268,6 +273,17 @@ class QIGMN(StackAlgorithm):
         threshold = getattr(spec, "reward_threshold", None)
         self.episode_control = EpisodeControl.default(None if threshold is None else float(threshold))
 
+    def _read_time_limit(self) -> int | None:
+        """``spec.max_episode_steps`` of the first env (None without a spec or a limit)."""
+        if self.env is None:
+            return None
+        try:
+            spec = self.env.get_attr("spec", indices=[0])[0]
+        except AttributeError:  # a VecEnv whose envs have no spec attribute
+            return None
+        limit = getattr(spec, "max_episode_steps", None)
+        return int(limit) if isinstance(limit, (int, np.integer)) and limit >= 1 else None
+
     def _reset_tries(self) -> None:
         """Forget the episodes under way (``cut_lost_tries``' bookkeeping): a new buffer, env or reset."""
         self._episode_return = np.zeros(self.n_envs)  # each env's raw return so far in its episode
@@ -389,6 +405,7 @@ class QIGMN(StackAlgorithm):
         ended = [i for i, info in enumerate(infos) if info.get("episode") is not None]
         if not ended:  # most steps: no episode ended, so no try ended and nothing is judged
             return
+        self._observe_return_ceiling(infos, ended)
         # Read before _try_returns clears it: whether the tries that ended began mid-episode.
         whole_try = not (self._cuts_tries() and bool(self._mid_try[ended].any()))
         for event in self.episode_control.end_episodes(self._try_returns(infos, ended)):
@@ -397,6 +414,25 @@ class QIGMN(StackAlgorithm):
             self._on_event(event)
         if self.prior is not None:
             self.prior.episodes_ended(len(ended), self.episode_control.has_span)
+
+    def _observe_return_ceiling(self, infos: list[dict[str, Any]], ended: list[int]) -> None:
+        """Tell the episode control the best return reachable, when the episodes that ended show it.
+
+        While every episode has returned ``c * length`` with one ``c > 0`` (CartPole's +1 a step), a
+        longer episode is a better one, so the best return is ``c * spec.max_episode_steps``; any other
+        episode (or no time limit) leaves it unknown for good. Monitor's raw returns, as the control reads.
+        """
+        assert self.episode_control is not None
+        for i in ended:
+            episode = infos[i]["episode"]
+            rate = float(episode["r"]) / max(int(episode["l"]), 1)
+            if self._reward_rate is None:
+                self._reward_rate = rate
+            elif not math.isclose(rate, self._reward_rate, rel_tol=1e-6, abs_tol=1e-6):
+                self._reward_rate = math.nan  # two rates differ: the return is not the length
+        rate, limit = self._reward_rate, self._time_limit
+        known = rate is not None and rate > 0.0 and limit is not None  # nan > 0 is False
+        self.episode_control.return_ceiling = rate * limit if known else None  # type: ignore[operator]
 
     def _try_returns(self, infos: list[dict[str, Any]], ended: list[int]) -> list[float]:
         """The returns of the tries that ended with this step's episodes (envs ``ended``), in env order.
@@ -478,6 +514,7 @@ class QIGMN(StackAlgorithm):
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         last_obs = self._last_obs
         result = super()._setup_learn(*args, **kwargs)
+        self._time_limit = self._read_time_limit()  # here: a loaded model gets its env only now
         if self._last_obs is not last_obs or len(self._episode_return) != self.n_envs:
             self._reset_tries()  # SB3 reset the env (or a new env was set): no episode is under way
         return result

@@ -233,6 +233,48 @@ def test_adaptive_thaw_leaves_a_plateau_below_the_best_and_keeps_the_best() -> N
     assert _one_at_a_time(control, [140.0] * 50) == [[]] * 50 and control.frozen
 
 
+def test_a_return_ceiling_counts_as_a_return_seen_at_the_adaptive_threshold() -> None:
+    control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    control.return_ceiling = 500.0
+    # One return of 20: best 500 (the ceiling), worst 20, threshold 500 - 0.1 * 480 = 452.
+    assert _one_at_a_time(control, [20.0]) == [["restart"]]
+    assert math.isclose(control.threshold, 452.0) and control.has_span
+    # A plateau of 300 is the best whole return seen, but not a keeper: without the ceiling it would be.
+    assert _one_at_a_time(control, [300.0]) == [["restart"]]
+    plain = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    assert _one_at_a_time(plain, [20.0, 300.0]) == [["restart"], ["frozen"]]
+    # 460 lies within a tenth of the span of the ceiling: kept.
+    assert _one_at_a_time(control, [460.0]) == [["frozen"]]
+    # The thaw bar is the ceiling's too: 500 - 2 sd - 48 / sqrt(n); 455 after 460 gives mean 457.5,
+    # sd 3.54 and a floor of 500 - 7.07 - 48 = 444.9 (holds), then 400s bring the mean below it.
+    assert _one_at_a_time(control, [455.0]) == [[]]
+    spell = [455.0]
+    while True:
+        spell.append(400.0)
+        floor = 500.0 - 2 * np.std(spell, ddof=1) - 48.0 / math.sqrt(len(spell))
+        expected = [["unfrozen", "restart"]] if np.mean(spell) < floor else [[]]
+        assert _one_at_a_time(control, [400.0]) == expected, len(spell)
+        if expected != [[]]:
+            break
+        assert len(spell) < 50
+
+
+def test_a_return_ceiling_leaves_a_published_threshold_alone() -> None:
+    control = EpisodeControl(195.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    control.return_ceiling = 500.0
+    assert _one_at_a_time(control, [20.0, 196.0]) == [["restart"], ["frozen"]]
+    assert control.threshold == 195.0
+
+
+def test_an_episode_control_pickled_before_return_ceilings_knows_none() -> None:
+    control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    state = {k: v for k, v in control.__dict__.items() if k != "return_ceiling"}
+    restored = EpisodeControl.__new__(EpisodeControl)
+    restored.__setstate__(state)
+    assert restored.return_ceiling is None
+    assert _one_at_a_time(restored, [20.0, 300.0]) == [["restart"], ["frozen"]]
+
+
 def test_default_reads_the_published_threshold() -> None:
     published = EpisodeControl.default(475.0)
     assert published.freeze_threshold == 475.0 and published.threshold == 475.0

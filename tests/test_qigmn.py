@@ -493,6 +493,44 @@ def test_default_episode_control_reads_the_env_spec(tmp_path: Path) -> None:
         QIGMN("CartPole-v1", episode_control="Auto")  # type: ignore[arg-type]
 
 
+def _unpublished_cartpole_id() -> str:
+    """CartPole-v1's physics and time limit (500), registered without a ``reward_threshold``."""
+    env_id = "sb3_qigmn_test/CartPoleUnpublished-v1"
+    if env_id not in gym.registry:
+        gym.register(env_id, entry_point=gym.spec("CartPole-v1").entry_point, max_episode_steps=500)
+    return env_id
+
+
+def test_a_constant_reward_and_a_time_limit_give_the_adaptive_threshold_its_ceiling(tmp_path: Path) -> None:
+    """CartPole pays +1 a step: with ``spec.max_episode_steps`` 500 the best return is 500, and the
+    default (adaptive) control knows it from the first episode on; it survives a save and load."""
+    model = QIGMN(_unpublished_cartpole_id(), seed=0)
+    assert model.episode_control.freeze_threshold is None and model.episode_control.return_ceiling is None
+    model.learn(300)
+    assert model.episode_control.return_ceiling == 500.0
+    assert model.episode_control.threshold >= 500.0 - 0.1 * 500.0  # the ceiling less a tenth of the span
+    model.save(tmp_path / "m.zip")
+    loaded = QIGMN.load(tmp_path / "m.zip", env=make_vec_env(_unpublished_cartpole_id(), n_envs=1))
+    assert loaded.episode_control.return_ceiling == 500.0 and loaded._reward_rate == 1.0
+
+
+def test_no_ceiling_from_costs_or_from_rewards_that_vary() -> None:
+    """MountainCar pays -1 a step (a shorter episode is the better one: no ceiling); a task whose returns
+    are not one rate times the length (ChainEnv pays t at step t) has none, and never gets one back."""
+    mountaincar = QIGMN("MountainCar-v0", seed=0)
+    mountaincar.learn(450)  # two time-limit episodes of 200 steps
+    assert mountaincar._reward_rate == -1.0 and mountaincar.episode_control.return_ceiling is None
+    chain = QIGMN(env=make_vec_env(lambda: TimeLimit(ChainEnv(length=5), 100), n_envs=1), seed=0)
+    ended = [0]
+    chain._time_limit = 100
+    chain._observe_return_ceiling([{"episode": {"r": 5.0, "l": 5}}], ended)
+    assert chain._reward_rate == 1.0 and chain.episode_control.return_ceiling == 100.0  # 1 a step, 100 steps
+    chain._observe_return_ceiling([{"episode": {"r": 15.0, "l": 5}}], ended)
+    assert math.isnan(chain._reward_rate) and chain.episode_control.return_ceiling is None
+    chain._observe_return_ceiling([{"episode": {"r": 5.0, "l": 5}}], ended)
+    assert chain.episode_control.return_ceiling is None
+
+
 # EpisodeControl.default's rules with each try a whole episode.
 CUTLESS_DEFAULT: dict[str, Any] = {
     "freeze_threshold": -5.0,

@@ -1,0 +1,79 @@
+"""Experiment: without a published threshold, a task that pays one reward > 0 every step has a known best.
+
+The adaptive threshold (a task that publishes no ``reward_threshold``) is the best training return seen
+less a tenth of the returns' span, and the thaw bar follows that best return. Before any try has
+reached the time limit, a plateau model (a CartPole that falls after 150-400 steps) can sit at the best
+return seen and is kept; the suite's heavy cart (no threshold) ended four seeds of ten on such models.
+On a task whose every episode so far returned ``c * length`` with one ``c > 0`` (CartPole's +1 a step),
+the best return reachable is ``c * spec.max_episode_steps``, which the task publishes. This variant
+takes that ceiling as the best return seen from the first episode on; a task whose returns break the
+rule (any other reward) runs as the defaults do.
+
+Adopted (session of 2026-12-20, second): the product's ``EpisodeControl.return_ceiling``, set by
+``QIGMN._observe_return_ceiling``, implements this rule and reran the short pole's tuning row identically
+(tuning.md, "Survival tasks without a threshold"). Since then this class reproduces its rows only at the
+commit before (the product's own ceiling is then already set; this class sets it again to the same value).
+
+    PYTHONPATH=docs/research python benchmarks/sweep.py --model-class survival_ceiling.SurvivalCeilingQIGMN \\
+        --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2354-2369 --max-episodes 300 --workers 2 --full '{}'
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from sb3_qigmn import QIGMN
+from sb3_qigmn.episode_control import EpisodeControl, is_auto
+
+
+class SurvivalCeilingControl(EpisodeControl):
+    """:class:`EpisodeControl` whose adaptive threshold counts ``ceiling`` (when set) as a return seen."""
+
+    ceiling: float | None = None
+
+    def _judge(self) -> Any:
+        if self.freeze_threshold is None and self.ceiling is not None:
+            self._best = max(self._best, self.ceiling)
+        return super()._judge()
+
+
+class SurvivalCeilingQIGMN(QIGMN):
+    """QIGMN whose default (adaptive) control knows the ceiling of a constant-reward task."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        self._rate: float | None = None  # the reward per step every episode so far paid (nan: broken)
+        self._time_limit: int | None = None
+        super().__init__(*args, **kwargs)
+
+    def _resolve_episode_control(self) -> None:
+        was_auto = is_auto(self.episode_control)
+        super()._resolve_episode_control()
+        default = self.episode_control
+        if not (was_auto and isinstance(default, EpisodeControl) and default.freeze_threshold is None):
+            return
+        self.episode_control = SurvivalCeilingControl(
+            freeze_threshold=None,
+            freeze_window=default.freeze_window,
+            span_tolerance=default.span_tolerance,
+            restart_episodes=default.restart_episodes,
+            cut_lost_tries=default.cut_lost_tries,
+        )
+        spec = self.env.get_attr("spec", indices=[0])[0] if self.env is not None else None
+        self._time_limit = getattr(spec, "max_episode_steps", None)
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: Any = None) -> None:
+        control = self.episode_control
+        if isinstance(control, SurvivalCeilingControl) and self._time_limit is not None:
+            for info in infos:
+                episode = info.get("episode")
+                if episode is None:
+                    continue
+                rate = float(episode["r"]) / max(int(episode["l"]), 1)
+                if self._rate is None:
+                    self._rate = rate
+                elif not math.isclose(rate, self._rate, rel_tol=1e-6, abs_tol=1e-6):
+                    self._rate = math.nan
+            ok = self._rate is not None and self._rate > 0.0  # nan compares False
+            control.ceiling = self._rate * self._time_limit if ok else None  # type: ignore[operator]
+        super()._update_info_buffer(infos, dones)
