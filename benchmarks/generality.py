@@ -139,6 +139,10 @@ TUNING_TASKS: tuple[Task, ...] = (
         _cartpole(masscart=0.5), 500, publishes_threshold=False,
     ),
     Task(
+        "sb3_qigmn_tune/CartPoleHeavyPole-v1", "CartPole-v1", 475.0, "pole 0.3 heavy (0.1); no threshold",
+        _cartpole(masspole=0.3), 500, publishes_threshold=False,
+    ),
+    Task(
         "sb3_qigmn_tune/CartPoleStrongPush-v1", "CartPole-v1", 475.0, "push force 15",
         _cartpole(force_mag=15.0), 500,
     ),

@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 from sb3_qigmn import QIGMN
 from sb3_qigmn.episode_control import EpisodeControl, is_auto
 
@@ -77,3 +79,75 @@ class SurvivalCeilingQIGMN(QIGMN):
             ok = self._rate is not None and self._rate > 0.0  # nan compares False
             control.ceiling = self._rate * self._time_limit if ok else None  # type: ignore[operator]
         super()._update_info_buffer(infos, dones)
+
+
+class CeilingStandardErrorControl(EpisodeControl):
+    """With a return ceiling, the thaw bar is the freeze threshold less twice the standard error of the
+    spell's mean, ``ceiling - span_tolerance * span - 2 * sd / sqrt(n)``, instead of the adaptive bar
+    ``best - 2 * sd - span_tolerance * span / sqrt(n)``: a known ceiling is not a lucky return, so a
+    model's own spread need not lower the bar for good (the suite's heavy cart kept two plateau models
+    of mean 270-390 on that spread). Without a ceiling, the defaults' bar."""
+
+    def _adaptive_floor(self) -> float:
+        if self.return_ceiling is None:
+            return super()._adaptive_floor()
+        n = len(self._spell)
+        spread = float(np.std(self._spell, ddof=1)) if n > 1 else 0.0
+        return self._best - self._span_allowance() - 2.0 * spread / math.sqrt(n)
+
+
+class CeilingStandardErrorQIGMN(QIGMN):
+    """QIGMN (with the product's return ceiling) whose default adaptive control is
+    :class:`CeilingStandardErrorControl`.
+
+        PYTHONPATH=docs/research python benchmarks/sweep.py --model-class survival_ceiling.CeilingStandardErrorQIGMN \\
+            --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2370-2385 --max-episodes 300 --workers 2 --full '{}'
+    """
+
+    def _resolve_episode_control(self) -> None:
+        was_auto = is_auto(self.episode_control)
+        super()._resolve_episode_control()
+        default = self.episode_control
+        if was_auto and isinstance(default, EpisodeControl) and default.freeze_threshold is None:
+            self.episode_control = CeilingStandardErrorControl(
+                freeze_threshold=None,
+                freeze_window=default.freeze_window,
+                span_tolerance=default.span_tolerance,
+                restart_episodes=default.restart_episodes,
+                cut_lost_tries=default.cut_lost_tries,
+            )
+
+
+class CeilingHeldControl(EpisodeControl):
+    """With a return ceiling, the thaw is the published-threshold rule at the ceiling's threshold:
+    leave when the spell's mean falls below ``threshold - span_tolerance * span / n ** 0.25``, with
+    ``threshold = ceiling - span_tolerance * span``; a known ceiling makes the adaptive threshold one more
+    fixed bar, so it is held as a published one is. Without a ceiling, the defaults' bar."""
+
+    def _adaptive_floor(self) -> float:
+        if self.return_ceiling is None:
+            return super()._adaptive_floor()
+        threshold = self._best - self._span_allowance()
+        return threshold - self._span_allowance() / len(self._spell) ** 0.25
+
+
+class CeilingHeldQIGMN(QIGMN):
+    """QIGMN (with the product's return ceiling) whose default adaptive control is
+    :class:`CeilingHeldControl`.
+
+        PYTHONPATH=docs/research python benchmarks/sweep.py --model-class survival_ceiling.CeilingHeldQIGMN \\
+            --env sb3_qigmn_tune/CartPoleLightCart-v1 --seeds 2370-2385 --max-episodes 300 --workers 2 --full '{}'
+    """
+
+    def _resolve_episode_control(self) -> None:
+        was_auto = is_auto(self.episode_control)
+        super()._resolve_episode_control()
+        default = self.episode_control
+        if was_auto and isinstance(default, EpisodeControl) and default.freeze_threshold is None:
+            self.episode_control = CeilingHeldControl(
+                freeze_threshold=None,
+                freeze_window=default.freeze_window,
+                span_tolerance=default.span_tolerance,
+                restart_episodes=default.restart_episodes,
+                cut_lost_tries=default.cut_lost_tries,
+            )
