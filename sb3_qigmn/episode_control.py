@@ -62,7 +62,9 @@ class EpisodeControl:
         whose mean stays below the threshold is left in the end (Gym's 100-episode criterion is then out
         of its reach; docs/research/tuning.md, "A kept model must hold a published threshold"). With
         ``freeze_threshold=None`` it also sets the threshold (above), and the thaw compares the mean of the
-        ``n`` returns played frozen with ``best - span_tolerance * span / sqrt(n)``; required then. None: off.
+        ``n`` returns played frozen with ``best - 2 * sd - span_tolerance * span / sqrt(n)``, or, with a
+        :attr:`return_ceiling`, with the threshold less ``span_tolerance * span / n ** 0.25``, as a
+        published one; required then. None: off.
     :param restart_episodes: after this many training episodes in a row that end unfrozen, the algorithm
         discards its estimator and builds a new one (a frozen episode resets the count). None: never.
     :param restart_learns_episode: whether the new model learns the stacks under way (the episode that
@@ -274,7 +276,16 @@ class EpisodeControl:
         spread) is left in the end and the search goes on; a model that keeps earning the best (a capped
         return) is kept for good; a noisy model (a random start state) is not judged against the luckiest
         single return it or another model ever had.
+
+        With a :attr:`return_ceiling` the best is not a lucky return: the threshold ``ceiling -
+        span_tolerance * span`` is then a fixed bar, held as a published one is (``threshold -
+        span_tolerance * span / n ** 0.25``). Why: under the spread term, plateau models with wide
+        spreads (a cart that falls after 100-500 steps) kept their own bar low and were kept for good
+        (tuning.md, "Survival tasks without a threshold": 93 against 90 of 96 tuning runs solved).
         """
+        if self.return_ceiling is not None:
+            threshold = self._best - self._span_allowance()
+            return threshold - self._span_allowance() / len(self._spell) ** 0.25
         n = len(self._spell)
         spread = float(np.std(self._spell, ddof=1)) if n > 1 else 0.0
         return self._best - 2.0 * spread - self._span_allowance() / math.sqrt(n)

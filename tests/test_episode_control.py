@@ -245,18 +245,28 @@ def test_a_return_ceiling_counts_as_a_return_seen_at_the_adaptive_threshold() ->
     assert _one_at_a_time(plain, [20.0, 300.0]) == [["restart"], ["frozen"]]
     # 460 lies within a tenth of the span of the ceiling: kept.
     assert _one_at_a_time(control, [460.0]) == [["frozen"]]
-    # The thaw bar is the ceiling's too: 500 - 2 sd - 48 / sqrt(n); 455 after 460 gives mean 457.5,
-    # sd 3.54 and a floor of 500 - 7.07 - 48 = 444.9 (holds), then 400s bring the mean below it.
-    assert _one_at_a_time(control, [455.0]) == [[]]
-    spell = [455.0]
-    while True:
-        spell.append(400.0)
-        floor = 500.0 - 2 * np.std(spell, ddof=1) - 48.0 / math.sqrt(len(spell))
+    # The thaw holds the ceiling's threshold as a published one: 452 - 48 / n ** 0.25, whatever the spread.
+    # 420, the first return played frozen (the freezing 460 is not in the spell), is above 452 - 48: kept.
+    assert _one_at_a_time(control, [420.0]) == [[]]
+    spell = [420.0]
+    while True:  # then 415s: left at the first n where the mean falls below the floor, computed here
+        spell.append(415.0)
+        floor = 452.0 - 48.0 / len(spell) ** 0.25
         expected = [["unfrozen", "restart"]] if np.mean(spell) < floor else [[]]
-        assert _one_at_a_time(control, [400.0]) == expected, len(spell)
+        assert _one_at_a_time(control, [415.0]) == expected, len(spell)
         if expected != [[]]:
             break
-        assert len(spell) < 50
+        assert len(spell) < 200
+    assert len(spell) > 2  # not at once: the allowance closes in with the spell
+    # The spread no longer lowers the bar: after 480, 350, 350 the ceiling's control leaves the model
+    # (mean 393.3 below 452 - 48 / 3 ** 0.25 = 415.5), where the bar best - 2 sd - span / 10 / sqrt(n)
+    # of a control without a ceiling (480 - 150.1 - 26.6 = 303.3) keeps it.
+    held = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    held.return_ceiling = 500.0
+    plain = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+    assert _one_at_a_time(held, [20.0, 460.0]) == _one_at_a_time(plain, [20.0, 460.0]) == [["restart"], ["frozen"]]
+    assert _one_at_a_time(held, [480.0, 350.0, 350.0]) == [[], [], ["unfrozen", "restart"]]
+    assert _one_at_a_time(plain, [480.0, 350.0, 350.0]) == [[], [], []]
 
 
 def test_a_return_ceiling_leaves_a_published_threshold_alone() -> None:

@@ -13,6 +13,7 @@ Adopted (session of 2026-12-20, second): the product's ``EpisodeControl.return_c
 ``QIGMN._observe_return_ceiling``, implements this rule and reran the short pole's tuning row identically
 (tuning.md, "Survival tasks without a threshold"). Since then this class reproduces its rows only at the
 commit before (the product's own ceiling is then already set; this class sets it again to the same value).
+The held bar, :class:`CeilingHeldQIGMN` below, was adopted the same session; the standard-error bar was not.
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class survival_ceiling.SurvivalCeilingQIGMN \\
         --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2354-2369 --max-episodes 300 --workers 2 --full '{}'
