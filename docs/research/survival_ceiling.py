@@ -13,7 +13,9 @@ Adopted (session of 2026-12-20, second): the product's ``EpisodeControl.return_c
 ``QIGMN._observe_return_ceiling``, implements this rule and reran the short pole's tuning row identically
 (tuning.md, "Survival tasks without a threshold"). Since then this class reproduces its rows only at the
 commit before (the product's own ceiling is then already set; this class sets it again to the same value).
-The held bar, :class:`CeilingHeldQIGMN` below, was adopted the same session; the standard-error bar was not.
+The held bar, :class:`CeilingHeldQIGMN` below, was adopted the same session (so it is now the product's
+defaults, and the "defaults (the ceiling)" rows of tuning.md are the product at commit 4b16641); the
+standard-error bar was not.
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class survival_ceiling.SurvivalCeilingQIGMN \\
         --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2354-2369 --max-episodes 300 --workers 2 --full '{}'
@@ -82,6 +84,26 @@ class SurvivalCeilingQIGMN(QIGMN):
         super()._update_info_buffer(infos, dones)
 
 
+class _AdaptiveControlQIGMN(QIGMN):
+    """QIGMN whose default adaptive control (``episode_control="auto"``, no published threshold) is
+    ``control_class``, built with the default's arguments."""
+
+    control_class: type[EpisodeControl] = EpisodeControl
+
+    def _resolve_episode_control(self) -> None:
+        was_auto = is_auto(self.episode_control)
+        super()._resolve_episode_control()
+        default = self.episode_control
+        if was_auto and isinstance(default, EpisodeControl) and default.freeze_threshold is None:
+            self.episode_control = self.control_class(
+                freeze_threshold=None,
+                freeze_window=default.freeze_window,
+                span_tolerance=default.span_tolerance,
+                restart_episodes=default.restart_episodes,
+                cut_lost_tries=default.cut_lost_tries,
+            )
+
+
 class CeilingStandardErrorControl(EpisodeControl):
     """With a return ceiling, the thaw bar is the freeze threshold less twice the standard error of the
     spell's mean, ``ceiling - span_tolerance * span - 2 * sd / sqrt(n)``, instead of the adaptive bar
@@ -97,7 +119,7 @@ class CeilingStandardErrorControl(EpisodeControl):
         return self._best - self._span_allowance() - 2.0 * spread / math.sqrt(n)
 
 
-class CeilingStandardErrorQIGMN(QIGMN):
+class CeilingStandardErrorQIGMN(_AdaptiveControlQIGMN):
     """QIGMN (with the product's return ceiling) whose default adaptive control is
     :class:`CeilingStandardErrorControl`.
 
@@ -105,18 +127,7 @@ class CeilingStandardErrorQIGMN(QIGMN):
             --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2370-2385 --max-episodes 300 --workers 2 --full '{}'
     """
 
-    def _resolve_episode_control(self) -> None:
-        was_auto = is_auto(self.episode_control)
-        super()._resolve_episode_control()
-        default = self.episode_control
-        if was_auto and isinstance(default, EpisodeControl) and default.freeze_threshold is None:
-            self.episode_control = CeilingStandardErrorControl(
-                freeze_threshold=None,
-                freeze_window=default.freeze_window,
-                span_tolerance=default.span_tolerance,
-                restart_episodes=default.restart_episodes,
-                cut_lost_tries=default.cut_lost_tries,
-            )
+    control_class = CeilingStandardErrorControl
 
 
 class CeilingHeldControl(EpisodeControl):
@@ -132,7 +143,7 @@ class CeilingHeldControl(EpisodeControl):
         return threshold - self._span_allowance() / len(self._spell) ** 0.25
 
 
-class CeilingHeldQIGMN(QIGMN):
+class CeilingHeldQIGMN(_AdaptiveControlQIGMN):
     """QIGMN (with the product's return ceiling) whose default adaptive control is
     :class:`CeilingHeldControl`.
 
@@ -140,15 +151,4 @@ class CeilingHeldQIGMN(QIGMN):
             --env sb3_qigmn_tune/CartPoleLightCart-v1 --seeds 2370-2385 --max-episodes 300 --workers 2 --full '{}'
     """
 
-    def _resolve_episode_control(self) -> None:
-        was_auto = is_auto(self.episode_control)
-        super()._resolve_episode_control()
-        default = self.episode_control
-        if was_auto and isinstance(default, EpisodeControl) and default.freeze_threshold is None:
-            self.episode_control = CeilingHeldControl(
-                freeze_threshold=None,
-                freeze_window=default.freeze_window,
-                span_tolerance=default.span_tolerance,
-                restart_episodes=default.restart_episodes,
-                cut_lost_tries=default.cut_lost_tries,
-            )
+    control_class = CeilingHeldControl
