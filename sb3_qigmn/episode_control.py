@@ -238,11 +238,14 @@ class EpisodeControl:
                 reason = f"mean return {spell_mean:.1f} of the {n} played frozen"
         if reason is None and self.span_tolerance is not None and self._spell:
             spell_mean = float(np.mean(self._spell))
-            if self.freeze_threshold is not None:
-                # The fourth root: against sqrt(n), the same solves on the tuning seeds, and a model is left
-                # later, so less of the training return goes to searching (tuning.md, "A kept model must
-                # hold a published threshold, again").
-                floor = self.freeze_threshold - self._span_allowance() / len(self._spell) ** 0.25
+            if self.freeze_threshold is not None or self.return_ceiling is not None:
+                # A fixed bar: the published threshold, or the ceiling's (ceiling - span_tolerance * span),
+                # which is not a lucky return, so no spread term (a plateau with a wide spread kept its own
+                # bar low: tuning.md, "Survival tasks without a threshold", 93 against 90 of 96 tuning runs
+                # solved). The fourth root: against sqrt(n), the same solves on the tuning seeds, and a
+                # model is left later, so less of the training return goes to searching (tuning.md, "A kept
+                # model must hold a published threshold, again").
+                floor = self.threshold - self._span_allowance() / len(self._spell) ** 0.25  # type: ignore[operator]
             else:
                 floor = self._adaptive_floor()
             if spell_mean < floor:
@@ -275,17 +278,9 @@ class EpisodeControl:
         its own spread: a plateau below the best (a model that earns 130 where 140 was seen, with little
         spread) is left in the end and the search goes on; a model that keeps earning the best (a capped
         return) is kept for good; a noisy model (a random start state) is not judged against the luckiest
-        single return it or another model ever had.
-
-        With a :attr:`return_ceiling` the best is not a lucky return: the threshold ``ceiling -
-        span_tolerance * span`` is then a fixed bar, held as a published one is (``threshold -
-        span_tolerance * span / n ** 0.25``). Why: under the spread term, plateau models with wide
-        spreads (a cart that falls after 100-500 steps) kept their own bar low and were kept for good
-        (tuning.md, "Survival tasks without a threshold": 93 against 90 of 96 tuning runs solved).
+        single return it or another model ever had. (With a :attr:`return_ceiling` the bar is the fixed
+        one of :meth:`_judge` instead.)
         """
-        if self.return_ceiling is not None:
-            threshold = self._best - self._span_allowance()
-            return threshold - self._span_allowance() / len(self._spell) ** 0.25
         n = len(self._spell)
         spread = float(np.std(self._spell, ddof=1)) if n > 1 else 0.0
         return self._best - 2.0 * spread - self._span_allowance() / math.sqrt(n)

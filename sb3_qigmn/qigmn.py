@@ -266,22 +266,21 @@ class QIGMN(StackAlgorithm):
         """
         if not is_auto(self.episode_control) or self.env is None:
             return
-        try:
-            spec = self.env.get_attr("spec", indices=[0])[0]
-        except AttributeError:  # a VecEnv whose envs have no spec attribute
-            spec = None
-        threshold = getattr(spec, "reward_threshold", None)
+        threshold = getattr(self._first_env_spec(), "reward_threshold", None)
         self.episode_control = EpisodeControl.default(None if threshold is None else float(threshold))
 
-    def _read_time_limit(self) -> int | None:
-        """``spec.max_episode_steps`` of the first env (None without a spec or a limit)."""
+    def _first_env_spec(self) -> Any:
+        """The first env's ``spec`` (what the task publishes); None without an env or a spec."""
         if self.env is None:
             return None
         try:
-            spec = self.env.get_attr("spec", indices=[0])[0]
+            return self.env.get_attr("spec", indices=[0])[0]
         except AttributeError:  # a VecEnv whose envs have no spec attribute
             return None
-        limit = getattr(spec, "max_episode_steps", None)
+
+    def _read_time_limit(self) -> int | None:
+        """``spec.max_episode_steps`` of the first env (None without a spec or a limit)."""
+        limit = getattr(self._first_env_spec(), "max_episode_steps", None)
         return int(limit) if isinstance(limit, (int, np.integer)) and limit >= 1 else None
 
     def _reset_tries(self) -> None:

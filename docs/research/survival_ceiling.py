@@ -15,7 +15,10 @@ Adopted (session of 2026-12-20, second): the product's ``EpisodeControl.return_c
 commit before (the product's own ceiling is then already set; this class sets it again to the same value).
 The held bar, :class:`CeilingHeldQIGMN` below, was adopted the same session (so it is now the product's
 defaults, and the "defaults (the ceiling)" rows of tuning.md are the product at commit 4b16641); the
-standard-error bar was not.
+standard-error bar was not. The product then moved the held bar into ``EpisodeControl._judge`` (the
+branch of a published threshold), where ``_adaptive_floor`` is no longer read at a ceiling: so
+``CeilingHeldQIGMN`` is now the product, and ``CeilingStandardErrorQIGMN`` reproduces its rows at commit
+4b16641 (or any commit up to e9df2fe), not after.
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class survival_ceiling.SurvivalCeilingQIGMN \\
         --env sb3_qigmn_tune/CartPoleShortPole-v1 --seeds 2354-2369 --max-episodes 300 --workers 2 --full '{}'
