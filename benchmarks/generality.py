@@ -82,6 +82,15 @@ def _physics(base: str, **attributes: float) -> Callable[..., gym.Env]:
     return make
 
 
+def _reward_scaled(base: str, scale: float) -> Callable[..., gym.Env]:
+    """A maker of ``base`` whose every reward is multiplied by ``scale`` (the same task in other units)."""
+
+    def make(**kwargs: Any) -> gym.Env:
+        return gym.wrappers.TransformReward(gym.make(base, **kwargs), lambda r: scale * r)
+
+    return make
+
+
 @dataclass(frozen=True)
 class Task:
     """A suite task: its env id, the base task whose threshold and zoo entries it uses, how it is made."""
@@ -161,6 +170,19 @@ TUNING_TASKS: tuple[Task, ...] = (
     Task(
         "sb3_qigmn_tune/LunarLanderWind-v3", "LunarLander-v3", 200.0, "wind (power 5)",
         None, 1000, kwargs={"enable_wind": True, "wind_power": 5.0},
+    ),
+    # The same tasks in other reward units: a recipe read from the task must not depend on them.
+    Task(
+        "sb3_qigmn_tune/CartPoleRewardCents-v1", "CartPole-v1", 4.75, "every reward x 0.01 (threshold 4.75)",
+        _reward_scaled("CartPole-v1", 0.01), 500,
+    ),
+    Task(
+        "sb3_qigmn_tune/CartPoleRewardHundreds-v1", "CartPole-v1", 47_500.0, "every reward x 100; no threshold",
+        _reward_scaled("CartPole-v1", 100.0), 500, publishes_threshold=False,
+    ),
+    Task(
+        "sb3_qigmn_tune/AcrobotRewardTenths-v1", "Acrobot-v1", -10.0, "every reward x 0.1 (threshold -10)",
+        _reward_scaled("Acrobot-v1", 0.1), 500,
     ),
 )  # fmt: skip
 BY_ID = {t.env_id: t for t in TASKS}

@@ -82,6 +82,12 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, al
             spaces.MultiBinary: "map the binary vectors to one gymnasium.spaces.Discrete with an ActionWrapper",
         }.get(type(action_space), "use a gymnasium.spaces.Discrete action space")
         raise TypeError(f"{algorithm} supports only Discrete action spaces, got action space {action_space}: {hint}")
+    if int(action_space.start) != 0:
+        # SB3 picks actions as indices 0..n-1 and passes them to the env as they are (its env checker warns).
+        raise TypeError(
+            f"{algorithm} supports only Discrete action spaces that start at 0, got action space {action_space}: "
+            "shift the actions with a gymnasium.ActionWrapper (action + start)"
+        )
     if isinstance(observation_space, spaces.Dict):
         raise TypeError(
             f"{algorithm} does not support Dict observation spaces, got observation space {observation_space}: "

@@ -138,6 +138,9 @@ class QIGMN(StackAlgorithm):
     # model saved before they existed loads with them unknown.
     _reward_rate: float | None = None
     _time_limit: int | None = None
+    # Whether _setup_model has drawn this model's first prior: saved with the model, so load() knows to
+    # leave the prior as saved (a class attribute, so a model saved before it existed draws as it did then).
+    _model_drawn: bool = False
 
     def __init__(
         self,
@@ -250,8 +253,14 @@ class QIGMN(StackAlgorithm):
     def _setup_model(self) -> None:
         super()._setup_model()
         self._resolve_episode_control()
-        # A new model; load() then replaces it with the saved one (set_parameters: the policy's state).
-        self._new_model()
+        if self._model_drawn:
+            # load(): the saved model comes next (set_parameters: the policy's state). A new draw here would
+            # take the prior's pending antithetic draw and its map's centre, so the loaded model would draw
+            # another next model than the saved one, and fail to load when the map had flipped since its draw.
+            self._attach_placeholder()
+        else:
+            self._new_model()
+            self._model_drawn = True
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
         self._reset_tries()
         # A tuple here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
@@ -336,6 +345,13 @@ class QIGMN(StackAlgorithm):
         """Attach a new estimator and a new draw of the prior to the policy."""
         weights = self._draw_prior()
         centre = None if weights is None or self.prior is None else self.prior.centre
+        self.policy.set_estimator(self._build_estimator(), weights, centre)
+
+    def _attach_placeholder(self) -> None:
+        """Attach an estimator with the saved model's keys (zero prior weights, the last draw's centre), for
+        ``load()`` to replace; the prior's state is left as it was saved."""
+        weights = None if self.prior is None else np.zeros((self.policy.n_actions, self.policy.state_dim))
+        centre = None if self.prior is None else self.prior.centre
         self.policy.set_estimator(self._build_estimator(), weights, centre)
 
     def _observation_ranges(self) -> np.ndarray:

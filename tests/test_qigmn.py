@@ -1273,3 +1273,34 @@ def test_the_training_loops_actions_are_predicts(epsilon: float) -> None:
         predicted, _ = model.predict(model._last_obs, deterministic=False)
         assert np.array_equal(sampled, predicted) and sampled is buffered and sampled.shape == (3,)
         model._last_obs, *_ = model.env.step(sampled)  # type: ignore[assignment]
+
+
+def test_load_leaves_the_prior_as_saved(tmp_path: Path) -> None:
+    """load() rebuilt the model through _setup_model, which drew a prior: the loaded model's next model was
+    a fresh draw where the saved one's was the pending antithetic ``-W``."""
+    model = QIGMN("CartPole-v1", seed=0, episode_control={"freeze_threshold": 450.0, "restart_episodes": 1})
+    _episode_ends(model, [10.0])  # a restart: the second model takes -W, so the next one draws afresh
+    _episode_ends(model, [10.0])  # the third model: a fresh draw, its negation pending
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m", env=make_vec_env("CartPole-v1", n_envs=1, seed=1))
+    np.testing.assert_array_equal(loaded.prior_weights_, model.prior_weights_)
+    third = model.prior_weights_.copy()
+    _episode_ends(model, [10.0])
+    _episode_ends(loaded, [10.0])
+    np.testing.assert_array_equal(model.prior_weights_, -third)  # the pending negation, as designed
+    np.testing.assert_array_equal(loaded.prior_weights_, model.prior_weights_)
+
+
+def test_a_model_drawn_before_its_prior_map_flipped_saves_and_loads(tmp_path: Path) -> None:
+    """With several envs, the map can flip on another env's episode end after the present model was drawn;
+    load() then drew a model on the new map, whose state_dict had a prior_centre that the saved one lacked."""
+    model = QIGMN("MountainCar-v0", seed=0, prior={"scale": 1.0, "flat_episodes": 1})
+    # A flat episode flips the map for fresh draws, but the restart's model takes the first one's pending
+    # negation, on the raw map it was drawn on (so does a model drawn before another env's episode ended).
+    _episode_ends(model, [-200.0])
+    assert model.policy.prior_centre is None
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m")
+    assert loaded.policy.prior_centre is None
+    obs = np.random.default_rng(3).uniform([-1.2, -0.07], [0.6, 0.07], size=(20, 2)).astype(np.float32)
+    np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))

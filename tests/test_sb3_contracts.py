@@ -770,6 +770,8 @@ UNSUPPORTED: list[tuple[str, spaces.Space, spaces.Space, Callable[[spaces.Space,
     ("Box action", BOX, spaces.Box(-2.0, 2.0, (1,), np.float32), lambda o, a: a),
     ("MultiDiscrete action", BOX, spaces.MultiDiscrete([2, 2]), lambda o, a: a),
     ("MultiBinary action", BOX, spaces.MultiBinary(3), lambda o, a: a),
+    # SB3 passes the action index 0..n-1 to the env as it is: an action space from -1 got the wrong actions.
+    ("Discrete action from -1", BOX, spaces.Discrete(3, start=-1), lambda o, a: a),
 ]
 
 
