@@ -100,14 +100,23 @@ def main() -> None:
             "| solved at",
             [r["solved"] if r["solved"] is not None else "-" for r in rs],
             "| first 100",
-            [round(r["first100"]) for r in rs],
+            [_short(r["first100"]) for r in rs],
             "| last 100",
-            [round(r["last100"]) for r in rs],
+            [_short(r["last100"]) for r in rs],
             "| components",
             [r["K"] for r in rs],
             f"| {np.mean([r['sps'] for r in rs]):.0f} steps/s",
+            f"| solved {sum(r['solved'] is not None for r in rs)}/{len(rs)},"
+            f" mean first 100 {_short(np.mean([r['first100'] for r in rs]), 4)},"
+            f" mean last 100 {_short(np.mean([r['last100'] for r in rs]), 4)}",
             flush=True,
         )
+
+
+def _short(value: float, digits: int = 3) -> float:
+    """A return as printed: whole numbers from 100 up, else ``digits`` significant digits (a task in small
+    reward units, such as CartPole's steps times 0.01, would otherwise print as 0-5)."""
+    return round(value) if abs(value) >= 100 and digits == 3 else float(f"{value:.{digits}g}")
 
 
 if __name__ == "__main__":

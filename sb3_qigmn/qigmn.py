@@ -95,7 +95,7 @@ class QIGMN(StackAlgorithm):
         > 0 is optimistic. ``"auto"``: 0 until a reward is seen, then each new model starts at the upper
         bound of the returns the rewards seen so far allow, ``max(0, r_max) / (1 - gamma)`` (optimism
         in the face of uncertainty, at the task's own scale).
-    :param q_std_ini: initial std of a component along each Q dim.
+    :param q_std_ini: initial std of a component along each Q dim, in units of ``reward_scale``.
     :param separate_q_rate: the Q dims learn at ``learning_rate`` (the paper's mountain-car variant);
         False: every dim at the IGMN rate p/sp.
     :param novelty: ``"all"`` observed dims (paper) or ``"state"`` dims only enter the creation test.
@@ -118,7 +118,13 @@ class QIGMN(StackAlgorithm):
         (``scale``, ``features``, ``antithetic``, ``flat_episodes``): each new model starts as a random
         linear policy (the default, scale 10: the search over models that the default episode control runs
         needs models that differ; drawn in antithetic pairs ``W``, ``-W``; on the state scaled by its
-        bounds for spells of 10 episodes while every try returns the same). None: off.
+        bounds for spells of 10 episodes while every try returns the same); its ``scale`` is in units of
+        ``reward_scale``. None: off.
+    :param reward_scale: the unit of the rewards in which the prior's draws and ``q_std_ini`` are given:
+        each new model's are multiplied by it. ``"auto"``: the largest reward magnitude seen so far (1 until
+        a reward other than 0 is seen), so that the same task in other reward units (every reward times c)
+        plays the same episodes, as ``q_init``, ``q_clip`` and the episode control already do; on a task
+        whose rewards reach 1 in magnitude and no more (CartPole, Acrobot, MountainCar) it is 1.
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``missing_covariance``, default here
         ``"keep"``; ``min_shrink``, ``variance_floor``, ``v_min``/``sp_min``). Keys that QIGMN derives
         from its own arguments raise a ValueError.
@@ -141,6 +147,9 @@ class QIGMN(StackAlgorithm):
     # Whether _setup_model has drawn this model's first prior: saved with the model, so load() knows to
     # leave the prior as saved (a class attribute, so a model saved before it existed draws as it did then).
     _model_drawn: bool = False
+    # The largest |reward| of a stored step (reward_scale="auto"); 0 before any. A class attribute, so a
+    # model saved before it existed loads with none seen.
+    _largest_reward: float = 0.0
 
     def __init__(
         self,
@@ -166,6 +175,7 @@ class QIGMN(StackAlgorithm):
         q_clip: Sequence[float] | Literal["auto"] | None = "auto",
         episode_control: EpisodeControl | dict[str, Any] | Literal["auto"] | None = "auto",
         prior: RandomPrior | dict[str, Any] | None = DEFAULT_PRIOR,
+        reward_scale: float | Literal["auto"] = "auto",
         igmn_kwargs: dict[str, Any] | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -208,6 +218,7 @@ class QIGMN(StackAlgorithm):
         self.unbounded_range = unbounded_range
         self.q_init = q_init
         self.q_std_ini = q_std_ini
+        self.reward_scale = reward_scale
         self.separate_q_rate = separate_q_rate
         self.novelty = novelty
         self.posterior = posterior
@@ -233,6 +244,8 @@ class QIGMN(StackAlgorithm):
             "unbounded_range": params["unbounded_range"] > 0.0 and np.isfinite(params["unbounded_range"]),
             "q_std_ini": params["q_std_ini"] > 0.0 and np.isfinite(params["q_std_ini"]),
             "q_init": is_auto(params["q_init"]) or (is_finite_real(params["q_init"])),
+            "reward_scale": is_auto(params["reward_scale"])
+            or (is_finite_real(params["reward_scale"]) and params["reward_scale"] > 0.0),
             "buffer_size": isinstance(params["buffer_size"], (int, np.integer)) and params["buffer_size"] >= 1,
             "novelty": params["novelty"] in ("all", "state"),
             "posterior": params["posterior"] in ("all", "state"),
@@ -342,10 +355,19 @@ class QIGMN(StackAlgorithm):
         return self.prior.draw(self.policy.n_actions, self.policy.state_dim, scaling)  # type: ignore[arg-type]
 
     def _new_model(self) -> None:
-        """Attach a new estimator and a new draw of the prior to the policy."""
+        """Attach a new estimator and a new draw of the prior to the policy (both in reward units)."""
         weights = self._draw_prior()
+        if weights is not None:
+            # x * 1.0 is x exactly: on a task whose unit is 1 the draw is the prior's own, bit for bit.
+            weights = weights * self._reward_unit()
         centre = None if weights is None or self.prior is None else self.prior.centre
         self.policy.set_estimator(self._build_estimator(), weights, centre)
+
+    def _reward_unit(self) -> float:
+        """The unit of the rewards (``reward_scale``) that a new model's prior draw and Q std are scaled by."""
+        if not is_auto(self.reward_scale):
+            return float(self.reward_scale)
+        return self._largest_reward if self._largest_reward > 0.0 else 1.0
 
     def _attach_placeholder(self) -> None:
         """Attach an estimator with the saved model's keys (zero prior weights, the last draw's centre), for
@@ -369,7 +391,8 @@ class QIGMN(StackAlgorithm):
     def _build_estimator(self) -> IGMN:
         """The joint IGMN over x = [state (S), Q (A)]."""
         state_dim, n_actions = self.policy.state_dim, self.policy.n_actions
-        sigma_ini = np.concatenate([self.delta * self._observation_ranges(), np.full(n_actions, self.q_std_ini)])
+        q_std = self.q_std_ini * self._reward_unit()
+        sigma_ini = np.concatenate([self.delta * self._observation_ranges(), np.full(n_actions, q_std)])
         q_dims = np.arange(state_dim, state_dim + n_actions)
         return IGMN(
             state_dim + n_actions,
@@ -497,15 +520,20 @@ class QIGMN(StackAlgorithm):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        """Store the step; with ``cut_lost_tries``, also add its raw rewards to the episodes' returns.
+        """Store the step; widen the largest reward magnitude seen (``reward_scale="auto"``); with
+        ``cut_lost_tries``, also add its raw rewards to the episodes' returns.
 
         Once a reward > 0 has been seen no try can be cut again (``cut_try``), so the bookkeeping stops:
         on CartPole after the first step, which then costs one comparison.
         """
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        raw = reward if self._vec_normalize_env is None else self._vec_normalize_env.get_original_reward()
+        if is_auto(self.reward_scale):
+            largest = float(np.abs(raw).max())
+            if largest > self._largest_reward:
+                self._largest_reward = largest
         if self._max_reward > 0.0 or not self._cuts_tries():
             return
-        raw = reward if self._vec_normalize_env is None else self._vec_normalize_env.get_original_reward()
         raw = np.asarray(raw, dtype=np.float64).reshape(-1)
         self._max_reward = max(self._max_reward, float(raw.max()))
         if self._max_reward > 0.0:

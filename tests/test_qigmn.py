@@ -20,6 +20,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNorm
 
 from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
 from sb3_qigmn.episode_control import EpisodeControl, RandomPrior
+from sb3_qigmn.evaluation import EpisodeRecorder
 
 # The paper's loop without the default recipe's extras: the newest-first pass, no prior, no episode
 # control, no target bounds (the tests that do not set q_init give 0.0: "auto" rebuilds the first model).
@@ -1304,3 +1305,50 @@ def test_a_model_drawn_before_its_prior_map_flipped_saves_and_loads(tmp_path: Pa
     assert loaded.policy.prior_centre is None
     obs = np.random.default_rng(3).uniform([-1.2, -0.07], [0.6, 0.07], size=(20, 2)).astype(np.float32)
     np.testing.assert_array_equal(loaded.policy.q_values(obs), model.policy.q_values(obs))
+
+
+def _cartpole_in_units(scale: float) -> str:
+    """CartPole-v1 with every reward (and its published threshold) times ``scale``: the same task in other units."""
+    env_id = f"sb3_qigmn_test/CartPoleRewardTimes{scale:g}-v1"
+    if env_id not in gym.registry:
+        gym.register(
+            env_id,
+            entry_point=lambda: gym.wrappers.TransformReward(gym.make("CartPole-v1").unwrapped, lambda r: scale * r),
+            max_episode_steps=500,
+            reward_threshold=475.0 * scale,
+        )
+    return env_id
+
+
+def _episode_lengths(model: QIGMN, n_episodes: int) -> list[int]:
+    recorder = EpisodeRecorder(n_episodes, math.inf, 100, stop_when_solved=False)
+    model.learn(100_000, callback=recorder)
+    return recorder.log.lengths
+
+
+@pytest.mark.parametrize("scale", [0.01, 100.0])
+def test_the_defaults_play_the_same_episodes_in_any_reward_units(scale: float) -> None:
+    """Every reward times c: the prior's draws and the Q std follow the largest reward seen (reward_scale
+    "auto"), as q_init, q_clip and the thresholds do, so the episodes are the unit task's. With the unit
+    fixed at 1 the prior is too small (c = 100: the learned Q swamps it) or too large (c = 0.01)."""
+    unit = _episode_lengths(QIGMN("CartPole-v1", seed=7), 25)
+    assert _episode_lengths(QIGMN(_cartpole_in_units(scale), seed=7), 25) == unit
+    assert _episode_lengths(QIGMN(_cartpole_in_units(scale), seed=7, reward_scale=1.0), 25) != unit
+
+
+def test_a_new_models_prior_is_drawn_in_the_units_of_the_largest_reward_seen() -> None:
+    model = QIGMN(_cartpole_in_units(100.0), seed=0)
+    first = model.prior_weights_.copy()  # before any reward: unit 1
+    model.learn(5)  # rewards of 100 seen, no episode ended
+    _episode_ends(model, [500.0])  # a restart: the first draw's negation, now in units of 100
+    np.testing.assert_array_equal(model.prior_weights_, -100.0 * first)
+    assert model.igmn.sigma_ini[-1] == 100.0 * 30.0
+    fixed = QIGMN(_cartpole_in_units(100.0), seed=0, reward_scale=2.5)
+    np.testing.assert_array_equal(fixed.prior_weights_, 2.5 * first)  # the same first draw, in the given unit
+    assert fixed.igmn.sigma_ini[-1] == 2.5 * 30.0
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, "Auto"])
+def test_reward_scale_must_be_auto_or_a_positive_number(bad: Any) -> None:
+    with pytest.raises(ValueError, match="invalid QIGMN hyperparameter reward_scale"):
+        QIGMN("CartPole-v1", reward_scale=bad)

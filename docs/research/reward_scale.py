@@ -12,6 +12,8 @@ same on a task in any reward units. On tasks whose rewards are at most 1 in magn
 
     PYTHONPATH=docs/research python benchmarks/sweep.py --model-class reward_scale.RewardScaledPriorQIGMN \\
         --env sb3_qigmn_tune/CartPoleRewardHundreds-v1 --seeds 2402-2417 --max-episodes 300 --workers 2 --full '{}'
+
+``RewardScaledQStdQIGMN`` (the prior and ``q_std_ini`` both in reward units) is what the product adopted.
 """
 
 from __future__ import annotations
@@ -24,9 +26,17 @@ from sb3_qigmn import QIGMN
 
 
 class RewardScaledPriorQIGMN(QIGMN):
-    """QIGMN whose new models' prior draws are scaled by the largest reward magnitude seen so far."""
+    """QIGMN whose new models' prior draws are scaled by the largest reward magnitude seen so far.
+
+    Written before the product took the rule (``QIGMN(reward_scale="auto")``, after 68d808a): the product's
+    own unit is held at 1 here, so these classes run as they did then; the defaults' arm of the
+    measurement is ``'{"reward_scale": 1.0}'`` on ``sb3_qigmn.QIGMN`` today.
+    """
 
     _largest_reward: float = 0.0  # the largest |r| of a stored step; 0 before any (class attribute: old pickles)
+
+    def _reward_unit(self) -> float:
+        return 1.0  # the product's rule off: this class applies its own
 
     def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: np.ndarray,
                           reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:  # fmt: skip
