@@ -211,8 +211,12 @@ class StackAlgorithm(OffPolicyAlgorithm):
         half of an acting step's own time on CartPole. The actions are the same, bit for bit."""
         assert self._last_obs is not None, "self._last_obs was not set"
         states = np.asarray(self._last_obs, dtype=np.float64).reshape(n_envs, self.policy.state_dim)
-        actions = self._explore(self.policy._q_values(states).argmax(axis=1))
+        actions = self._explore(self._greedy_actions(self.policy._q_values(states)))
         return actions, actions  # a Discrete action space: the buffer stores the actions as taken
+
+    def _greedy_actions(self, q: np.ndarray) -> np.ndarray:
+        """The training loop's greedy actions on Q-values (n_envs, n_actions): the first best (argmax)."""
+        return q.argmax(axis=1)
 
     def _current_exploration_rate(self) -> float:
         """Epsilon for the next step: the schedule's (QIGMN makes it 0 while frozen)."""

@@ -363,6 +363,25 @@ class QIGMN(StackAlgorithm):
         centre = None if weights is None or self.prior is None else self.prior.centre
         self.policy.set_estimator(self._build_estimator(), weights, centre)
 
+    def _greedy_actions(self, q: np.ndarray) -> np.ndarray:
+        """The training loop's greedy actions, exact ties broken uniformly at random.
+
+        Why: a model that has learned nothing recalls the same Q for every action, and the prior cannot
+        tell actions apart on an all-zero observation (a task whose observation says nothing, a bandit):
+        the first action was then taken every time and the others never tried. The draw comes from numpy's
+        global generator (which SB3 seeds) only when a row ties, so a run without ties is bit for bit
+        the argmax's. Acting outside training (``predict``, ``evaluate_policy``) stays the first best.
+
+        :param q: array of shape (n_envs, n_actions)
+        :return: array of shape (n_envs,)
+        """
+        actions = q.argmax(axis=1)
+        for i, row in enumerate(q.tolist()):  # tolist: a fraction of a vectorized tie test's cost per step
+            best = row[actions[i]]
+            if row.count(best) > 1:
+                actions[i] = np.random.choice(np.flatnonzero(q[i] == best))
+        return actions
+
     def _reward_unit(self) -> float:
         """The unit of the rewards (``reward_scale``) that a new model's prior draw and Q std are scaled by."""
         if not is_auto(self.reward_scale):

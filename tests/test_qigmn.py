@@ -1352,3 +1352,47 @@ def test_a_new_models_prior_is_drawn_in_the_units_of_the_largest_reward_seen() -
 def test_reward_scale_must_be_auto_or_a_positive_number(bad: Any) -> None:
     with pytest.raises(ValueError, match="invalid QIGMN hyperparameter reward_scale"):
         QIGMN("CartPole-v1", reward_scale=bad)
+
+
+class _SilentBandit(gym.Env):
+    """Ten pulls an episode, the observation always zero: only the third arm pays (1)."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+    action_space = spaces.Discrete(3)
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(3, np.float32), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        return np.zeros(3, np.float32), float(action == 2), self.t >= 10, False, {}
+
+
+class _FirstBestQIGMN(QIGMN):
+    def _greedy_actions(self, q: np.ndarray) -> np.ndarray:
+        return q.argmax(axis=1)  # the tie-break off: the first best, as before
+
+
+def test_the_defaults_try_every_action_where_nothing_tells_them_apart() -> None:
+    """On an all-zero observation the prior's term is 0 and a fresh model recalls one Q for all actions:
+    with the first best taken every time, the paying arm was never pulled."""
+    model = QIGMN(_SilentBandit(), seed=0)
+    model.learn(1_000)
+    assert evaluate_policy(model, model.get_env(), n_eval_episodes=2)[0] == 10.0
+    first_best = _FirstBestQIGMN(_SilentBandit(), seed=0)
+    first_best.learn(1_000)
+    assert evaluate_policy(first_best, first_best.get_env(), n_eval_episodes=2)[0] == 0.0
+
+
+def test_greedy_ties_are_broken_uniformly_and_only_ties_draw() -> None:
+    model = QIGMN("CartPole-v1", seed=0)
+    np.random.seed(1)
+    state = np.random.get_state()[1].copy()
+    q = np.array([[0.5, 2.0], [3.0, -1.0]])
+    np.testing.assert_array_equal(model._greedy_actions(q), [1, 0])
+    np.testing.assert_array_equal(np.random.get_state()[1], state)  # no tie: no draw, the run's stream kept
+    tied = np.array([[1.0, 1.0, 0.0]] * 4000)
+    counts = np.bincount(model._greedy_actions(tied), minlength=3)
+    assert counts[2] == 0 and abs(counts[0] - 2000) < 200  # about half each (binomial sd 32)
