@@ -375,7 +375,11 @@ def test_a_subclass_overriding_q_target_changes_what_is_learned() -> None:
     np.testing.assert_array_equal(before, plain.policy.q_values(states))  # same start
     learned, _ = _record(model)
     plain_learned, _ = _record(plain)
-    model.learn(5)  # one episode, one pass
+    # One episode, one pass each, from the same random stream: a fresh model (no prior) ties every action,
+    # and training breaks the ties with draws from numpy's global generator.
+    model.set_random_seed(0)
+    model.learn(5)
+    plain.set_random_seed(0)
     plain.learn(5)
     taken = [int(np.flatnonzero(~np.isnan(x[1:]))[0]) for x in learned]
     assert taken == [int(np.flatnonzero(~np.isnan(x[1:]))[0]) for x in plain_learned]  # the same actions
