@@ -171,6 +171,19 @@ TUNING_TASKS: tuple[Task, ...] = (
         "sb3_qigmn_tune/LunarLanderWind-v3", "LunarLander-v3", 200.0, "wind (power 5)",
         None, 1000, kwargs={"enable_wind": True, "wind_power": 5.0},
     ),
+    # Physics not yet looked at (first measured with the defaults as they stood on 2026-12-20, third session).
+    Task(
+        "sb3_qigmn_tune/CartPoleHighGravity-v1", "CartPole-v1", 475.0, "gravity 15 (9.8)",
+        _cartpole(gravity=15.0), 500,
+    ),
+    Task(
+        "sb3_qigmn_tune/AcrobotLightFirstLink-v1", "Acrobot-v1", -100.0, "first link 0.8 heavy (1.0)",
+        _physics("Acrobot-v1", LINK_MASS_1=0.8), 500,
+    ),
+    Task(
+        "sb3_qigmn_tune/MountainCarLowGravity-v0", "MountainCar-v0", -110.0, "gravity 0.0022 (0.0025)",
+        _physics("MountainCar-v0", gravity=0.0022), 200,
+    ),
     # The same tasks in other reward units: a recipe read from the task must not depend on them.
     Task(
         "sb3_qigmn_tune/CartPoleRewardCents-v1", "CartPole-v1", 4.75, "every reward x 0.01 (threshold 4.75)",
