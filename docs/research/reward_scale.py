@@ -18,47 +18,30 @@ same on a task in any reward units. On tasks whose rewards are at most 1 in magn
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from sb3_qigmn import QIGMN
 
 
 class RewardScaledPriorQIGMN(QIGMN):
-    """QIGMN whose new models' prior draws are scaled by the largest reward magnitude seen so far.
+    """QIGMN whose new models' prior draws are scaled by the largest reward magnitude seen so far, while
+    ``q_std_ini`` stays as given.
 
-    Written before the product took the rule (``QIGMN(reward_scale="auto")``, after 68d808a): the product's
-    own unit is held at 1 here, so these classes run as they did then; the defaults' arm of the
-    measurement is ``'{"reward_scale": 1.0}'`` on ``sb3_qigmn.QIGMN`` today.
+    Written before the product took the rule (``QIGMN(reward_scale="auto")``, after 68d808a); it now reads
+    the product's own tracking of the largest reward (``_largest_reward``) and holds the product's unit at
+    1 for the Q std. The defaults' arm of the measurement is ``'{"reward_scale": 1.0}'`` on
+    ``sb3_qigmn.QIGMN`` today.
     """
 
-    _largest_reward: float = 0.0  # the largest |r| of a stored step; 0 before any (class attribute: old pickles)
-
     def _reward_unit(self) -> float:
-        return 1.0  # the product's rule off: this class applies its own
-
-    def _store_transition(self, replay_buffer: Any, buffer_action: np.ndarray, new_obs: np.ndarray,
-                          reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:  # fmt: skip
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-        largest = float(np.max(np.abs(reward)))
-        if largest > self._largest_reward:
-            self._largest_reward = largest
+        return 1.0  # the Q std as given; the prior is scaled in _draw_prior
 
     def _draw_prior(self) -> np.ndarray | None:
         weights = super()._draw_prior()
-        if weights is None or self._largest_reward == 0.0:
-            return weights
-        return weights * self._largest_reward
+        # x * 1.0 is x: before any reward other than 0 the draw is the prior's own.
+        return None if weights is None else weights * (self._largest_reward or 1.0)
 
 
-class RewardScaledQStdQIGMN(RewardScaledPriorQIGMN):
-    """Also each new model's initial Q std (``q_std_ini``, 30) in the same units."""
-
-    def _build_estimator(self) -> Any:
-        unit = self._largest_reward or 1.0
-        saved, self.q_std_ini = self.q_std_ini, self.q_std_ini * unit  # research only: the product would pass it
-        try:
-            return super()._build_estimator()
-        finally:
-            self.q_std_ini = saved
+# The prior and the Q std both in reward units: the rule the product adopted, bit for bit (its rerun of the
+# tuning rows gave the same solve episodes, tuning.md "Rewards in other units").
+RewardScaledQStdQIGMN = QIGMN
