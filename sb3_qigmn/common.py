@@ -66,6 +66,8 @@ class StackAlgorithm(OffPolicyAlgorithm):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {}
+    # Whether the algorithm takes Discrete, MultiDiscrete and MultiBinary observations (read as indicators).
+    _encoded_observations: ClassVar[bool] = True
     policy: ArrayQPolicy
     replay_buffer: LIFOReplayBuffer
     exploration_schedule: Schedule
@@ -117,7 +119,7 @@ class StackAlgorithm(OffPolicyAlgorithm):
         )
         if self.env is not None:
             try:
-                check_spaces(self.observation_space, self.action_space, type(self).__name__)
+                check_spaces(self.observation_space, self.action_space, type(self).__name__, self._encoded_observations)
             except TypeError:
                 self.env.close()
                 raise
@@ -210,7 +212,7 @@ class StackAlgorithm(OffPolicyAlgorithm):
         was checked finite on arrival (``_setup_learn``, ``_store_transition``); the checks cost about
         half of an acting step's own time on CartPole. The actions are the same, bit for bit."""
         assert self._last_obs is not None, "self._last_obs was not set"
-        states = np.asarray(self._last_obs, dtype=np.float64).reshape(n_envs, self.policy.state_dim)
+        states = self.policy.obs_to_states(self._last_obs)
         actions = self._explore(self._greedy_actions(self.policy._q_values(states)))
         return actions, actions  # a Discrete action space: the buffer stores the actions as taken
 
@@ -280,7 +282,24 @@ class StackAlgorithm(OffPolicyAlgorithm):
         # step's arrays are not all finite: all_finite is one reduction per array in the common case.
         if dones.any() or not all_finite(new_obs, reward):
             self._check_finite_transition(new_obs, reward, dones, infos)
+        if not self.policy._box_observations:
+            self._check_encodable(new_obs, dones, infos)
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def _check_encodable(self, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """Raise a ValueError naming the env whose next (or terminal) observation is outside a Discrete,
+        MultiDiscrete or MultiBinary observation space (its indicators do not exist)."""
+        for i in range(len(dones)):
+            obs_i = infos[i].get("terminal_observation") if dones[i] else None
+            obs_i = new_obs[i] if obs_i is None else obs_i
+            try:
+                self.policy.obs_to_states(np.asarray(obs_i)[None])
+            except ValueError:
+                raise ValueError(
+                    f"env {i} returned observation {np.asarray(obs_i).tolist()} at step {self.num_timesteps}, "
+                    f"outside the observation space {self.observation_space}. The transition was not stored; "
+                    "the model is unchanged."
+                ) from None
 
     def _check_finite_transition(
         self, new_obs: np.ndarray, reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
@@ -314,8 +333,8 @@ class StackAlgorithm(OffPolicyAlgorithm):
     def _stack_arrays(self, stack: StackContents) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A popped stack's raw states and next states, (n, state_dim) float64, and actions, (n,) int64."""
         n = len(stack.rewards)
-        states = stack.observations.reshape(n, self.policy.state_dim).astype(np.float64)
-        next_states = stack.next_observations.reshape(n, self.policy.state_dim).astype(np.float64)
+        states = self.policy.obs_to_states(stack.observations)
+        next_states = self.policy.obs_to_states(stack.next_observations)
         return states, next_states, stack.actions.reshape(n).astype(np.int64)
 
     def learn(

@@ -32,6 +32,7 @@ class PlannerPolicy(ArrayQPolicy):
     """
 
     planner: GridPlanner | None = None  # attached by set_planner (or load_state_dict)
+    encoded_observations: ClassVar[bool] = False  # the grid spans a Box's bounds
 
     def set_planner(self, planner: GridPlanner) -> None:
         """Attach the planner (its state dim and actions must match the spaces)."""
@@ -94,6 +95,7 @@ class IGMNPlanner(StackAlgorithm):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"PlannerPolicy": PlannerPolicy}
     policy: PlannerPolicy
+    _encoded_observations: ClassVar[bool] = False  # the grid spans a Box's bounds
 
     def __init__(
         self,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -12,11 +12,22 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
-from stable_baselines3.common.utils import is_vectorized_box_observation
+from stable_baselines3.common.utils import is_vectorized_box_observation, is_vectorized_observation
 
 from sb3_qigmn.igmn import IGMN, all_finite
 
-__all__ = ["ArrayQPolicy", "IGMNPolicy", "check_spaces", "flatten_state", "unflatten_state"]
+__all__ = [
+    "ArrayQPolicy",
+    "IGMNPolicy",
+    "check_spaces",
+    "encode_observations",
+    "flatten_state",
+    "state_space",
+    "unflatten_state",
+]
+
+# Observation spaces that are encoded as a vector of indicators (one-hot), as SB3's preprocess_obs does for DQN.
+_ENCODED = (spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
 
 
 def _plain(value: Any) -> Any:
@@ -69,11 +80,20 @@ def unflatten_state(flat: Mapping[str, Any]) -> dict[str, Any]:
     return _listify(root)
 
 
-def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, algorithm: str = "QIGMN") -> None:
+def check_spaces(
+    observation_space: spaces.Space,
+    action_space: spaces.Space,
+    algorithm: str = "QIGMN",
+    encoded_observations: bool = True,
+) -> None:
     """Raise a TypeError naming the space when Q-IGMN cannot handle it.
 
-    Q-IGMN models the joint vector [state, Q_1..Q_|A|]: the state must be a
-    small real vector and the actions a finite set.
+    Q-IGMN models the joint vector [state, Q_1..Q_|A|]: the state must be a small real vector (a Box, or
+    a Discrete, MultiDiscrete or MultiBinary observation read as indicators: :func:`encode_observations`)
+    and the actions a finite set.
+
+    :param encoded_observations: whether the algorithm takes the indicator-encoded spaces (the planner,
+        whose grid spans a Box's bounds, does not)
     """
     if not isinstance(action_space, spaces.Discrete):
         hint = {
@@ -88,15 +108,23 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, al
             f"{algorithm} supports only Discrete action spaces that start at 0, got action space {action_space}: "
             "shift the actions with a gymnasium.ActionWrapper (action + start)"
         )
+    if isinstance(observation_space, _ENCODED):
+        if not encoded_observations:
+            raise TypeError(
+                f"{algorithm} supports only Box observation spaces, got observation space {observation_space}: "
+                "its grid spans a Box's bounds (use QIGMN, which reads these observations one-hot)"
+            )
+        return
     if isinstance(observation_space, spaces.Dict):
         raise TypeError(
             f"{algorithm} does not support Dict observation spaces, got observation space {observation_space}: "
             "wrap the env with gymnasium.wrappers.FlattenObservation"
         )
     if not isinstance(observation_space, spaces.Box):
+        kinds = "Box, Discrete, MultiDiscrete and MultiBinary" if encoded_observations else "Box"
         raise TypeError(
-            f"{algorithm} supports only Box observation spaces, got observation space {observation_space}: "
-            "wrap the env with gymnasium.wrappers.FlattenObservation (Discrete observations become one-hot)"
+            f"{algorithm} supports only {kinds} observation spaces, got observation space {observation_space}: "
+            "wrap the env with gymnasium.wrappers.FlattenObservation"
         )
     if is_image_space(observation_space, check_channels=False) or len(observation_space.shape) > 2:
         raise TypeError(
@@ -104,6 +132,69 @@ def check_spaces(observation_space: spaces.Space, action_space: spaces.Space, al
             "an IGMN update costs O(dim^2), so reduce images to a small feature vector first (a pretrained encoder, "
             "or gymnasium.wrappers.ResizeObservation + GrayscaleObservation + FlattenObservation to a few dozen dims)"
         )
+
+
+def state_space(observation_space: spaces.Space) -> spaces.Box:
+    """The Box of the state vector the model reads: a Box itself (flattened where it is used); a Discrete
+    or MultiDiscrete observation as one indicator per value, and MultiBinary's bits, in [0, 1].
+
+    Why indicators: a Discrete observation's index is a label, not a position (state 3 is not between
+    states 2 and 4), so a model linear in the state would read an order that is not there. One-hot, as
+    SB3's ``preprocess_obs`` gives DQN, a single component's Q is a table over the states.
+    """
+    if isinstance(observation_space, spaces.Box):
+        return observation_space
+    if isinstance(observation_space, spaces.Discrete):
+        dim = int(observation_space.n)
+    elif isinstance(observation_space, spaces.MultiDiscrete):
+        dim = int(np.sum(observation_space.nvec))
+    elif isinstance(observation_space, spaces.MultiBinary):
+        dim = int(np.prod(observation_space.shape))
+    else:
+        raise TypeError(f"no state vector for observation space {observation_space} (check_spaces refuses it)")
+    return spaces.Box(0.0, 1.0, (dim,), np.float64)
+
+
+def _indicator_rows(values: np.ndarray, starts: np.ndarray, sizes: np.ndarray, space: spaces.Space) -> np.ndarray:
+    """One-hot rows of integer ``values`` (n, m), sub-space j taking ``sizes[j]`` values from ``starts[j]``.
+
+    :return: array of shape (n, sum(sizes)), float64: a 1 at each sub-space's offset plus its index
+    """
+    index = values - starts
+    if not (np.array_equal(index, np.round(index)) and np.all((index >= 0) & (index < sizes))):
+        bad = np.flatnonzero(~np.all((index >= 0) & (index < sizes) & (index == np.round(index)), axis=1))
+        raise ValueError(f"observation rows {bad.tolist()} are not in the observation space {space}")
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    states = np.zeros((len(values), int(np.sum(sizes))))
+    states[np.arange(len(values))[:, None], (offsets + index).astype(np.int64)] = 1.0
+    return states
+
+
+def encode_observations(observations: np.ndarray, observation_space: spaces.Space) -> np.ndarray:
+    """A batch of observations as the states the model reads (:func:`state_space`).
+
+    :param observations: array of shape (n, *observation_space.shape), or a single observation
+    :return: array of shape (n, state_dim), float64 (ValueError for a value outside a non-Box space)
+    """
+    if isinstance(observation_space, spaces.Box):
+        return np.asarray(observations, dtype=np.float64).reshape(-1, int(np.prod(observation_space.shape)))
+    obs = np.asarray(observations)
+    if not all_finite(obs.astype(np.float64)):
+        raise ValueError(f"observations contain NaN or inf (observation space {observation_space})")
+    if isinstance(observation_space, spaces.Discrete):
+        values = obs.astype(np.float64).reshape(-1, 1)
+        start, size = np.array([observation_space.start]), np.array([observation_space.n])
+        return _indicator_rows(values, start, size, observation_space)
+    if isinstance(observation_space, spaces.MultiDiscrete):
+        sizes = np.asarray(observation_space.nvec).reshape(-1)  # start: gymnasium >= 1.0 (0 before)
+        values = obs.astype(np.float64).reshape(-1, len(sizes))
+        starts = np.broadcast_to(np.asarray(getattr(observation_space, "start", 0)).reshape(-1), sizes.shape)
+        return _indicator_rows(values, starts, sizes, observation_space)
+    bits = obs.astype(np.float64).reshape(-1, int(np.prod(observation_space.shape)))
+    if not np.all((bits == 0.0) | (bits == 1.0)):
+        bad = np.flatnonzero(~np.all((bits == 0.0) | (bits == 1.0), axis=1)).tolist()
+        raise ValueError(f"observation rows {bad} are not in the observation space {observation_space}")
+    return bits
 
 
 class ArrayQPolicy(BasePolicy):
@@ -115,10 +206,14 @@ class ArrayQPolicy(BasePolicy):
     ``set_parameters`` carry it. The entries are tensors (the arrays, exactly) and Python values, as
     ``torch.load(weights_only=True)`` takes them.
 
-    :param observation_space: a Box observation space (flattened to the state vector)
+    :param observation_space: a Box observation space (flattened to the state vector), or a Discrete,
+        MultiDiscrete or MultiBinary one (read as indicators: :func:`state_space`)
     :param action_space: a Discrete action space
     :param lr_schedule: unused (no optimizer), kept for the SB3 signature
     """
+
+    # Whether the policy takes Discrete, MultiDiscrete and MultiBinary observations (as indicators).
+    encoded_observations: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -127,10 +222,22 @@ class ArrayQPolicy(BasePolicy):
         lr_schedule: Schedule | None = None,
         **kwargs: Any,
     ) -> None:
-        check_spaces(observation_space, action_space, type(self).__name__)
+        check_spaces(observation_space, action_space, type(self).__name__, self.encoded_observations)
         super().__init__(observation_space, action_space, **kwargs)
-        self.state_dim = int(np.prod(observation_space.shape))  # type: ignore[arg-type]
+        self.state_space = state_space(observation_space)
+        self.state_dim = int(np.prod(self.state_space.shape))  # type: ignore[arg-type]
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
+        self._box_observations = isinstance(observation_space, spaces.Box)
+
+    def obs_to_states(self, observations: np.ndarray) -> np.ndarray:
+        """Observations as the states the model reads: (n, *obs_shape) -> (n, state_dim) float64.
+
+        A Box's are its values, flattened (a reshape: the training loop's hot path); the other spaces' are
+        indicators (:func:`encode_observations`).
+        """
+        if self._box_observations:
+            return np.asarray(observations, dtype=np.float64).reshape(-1, self.state_dim)
+        return encode_observations(observations, self.observation_space)
 
     def set_training_mode(self, mode: bool) -> None:
         """Put the policy in training or evaluation mode (``nn.Module.train``), only when it changes.
@@ -218,16 +325,19 @@ class ArrayQPolicy(BasePolicy):
         if isinstance(observation, dict):
             raise TypeError(f"{type(self).__name__} takes array observations, not dicts (see FlattenObservation)")
         obs = np.asarray(observation)
-        # The space is a Box (check_spaces). A batch of observations is answered by its shape; any other
-        # shape goes to SB3's Box test, which also raises its error for a wrong one.
-        vectorized = obs.shape[1:] == self.observation_space.shape or is_vectorized_box_observation(
-            obs, self.observation_space  # type: ignore[arg-type]
-        )
-        actions = self.q_values(obs.reshape(-1, self.state_dim)).argmax(axis=1)
+        # A batch of Box observations is answered by its shape; any other shape (and any other space) goes
+        # to SB3's tests, which also raise their error for a wrong one.
+        if self._box_observations:
+            vectorized = obs.shape[1:] == self.observation_space.shape or is_vectorized_box_observation(
+                obs, self.observation_space  # type: ignore[arg-type]
+            )
+        else:
+            vectorized = is_vectorized_observation(obs, self.observation_space)
+        actions = self.q_values(self.obs_to_states(obs)).argmax(axis=1)
         return (actions if vectorized else actions.squeeze(axis=0)), state
 
     def _predict(self, observation: PyTorchObs, deterministic: bool = True) -> th.Tensor:
-        states = th.as_tensor(observation).reshape(-1, self.state_dim).cpu().numpy()
+        states = self.obs_to_states(th.as_tensor(observation).cpu().numpy())
         return th.as_tensor(np.argmax(self.q_values(states), axis=1))
 
     def forward(self, obs: PyTorchObs, deterministic: bool = True) -> th.Tensor:

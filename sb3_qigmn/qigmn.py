@@ -13,7 +13,6 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
@@ -28,7 +27,7 @@ from sb3_qigmn.episode_control import (
     is_auto,
 )
 from sb3_qigmn.igmn import IGMN, is_finite_real
-from sb3_qigmn.policies import IGMNPolicy
+from sb3_qigmn.policies import IGMNPolicy, state_space
 
 __all__ = ["QIGMN"]
 
@@ -208,7 +207,7 @@ class QIGMN(StackAlgorithm):
         )
         if self.env is not None and self.prior is not None:
             try:
-                self.prior.check_state_dim(int(np.prod(self.observation_space.shape)))  # type: ignore[arg-type]
+                self.prior.check_state_dim(int(np.prod(state_space(self.observation_space).shape)))  # type: ignore[arg-type]
             except ValueError:
                 self.env.close()
                 raise
@@ -351,7 +350,7 @@ class QIGMN(StackAlgorithm):
         on the scaled map, is then ``self.prior.centre``)."""
         if self.prior is None:
             return None
-        scaling = bounds_scaling(self.observation_space) if self.prior.flat_episodes is not None else None
+        scaling = bounds_scaling(self.policy.state_space) if self.prior.flat_episodes is not None else None
         return self.prior.draw(self.policy.n_actions, self.policy.state_dim, scaling)  # type: ignore[arg-type]
 
     def _new_model(self) -> None:
@@ -396,15 +395,15 @@ class QIGMN(StackAlgorithm):
         self.policy.set_estimator(self._build_estimator(), weights, centre)
 
     def _observation_ranges(self) -> np.ndarray:
-        """Per-dim range of the state: ``obs_range``, else ``high - low``, else ``unbounded_range``."""
-        assert isinstance(self.observation_space, spaces.Box)
-        state_dim = int(np.prod(self.observation_space.shape))
+        """Per-dim range of the state: ``obs_range``, else ``high - low`` (1 for an indicator), else
+        ``unbounded_range``."""
+        state_dim = self.policy.state_dim
         if self.obs_range is not None:
             ranges = np.asarray(self.obs_range, dtype=np.float64).reshape(-1)
             if ranges.shape != (state_dim,) or not np.all(np.isfinite(ranges) & (ranges > 0)):
                 raise ValueError(f"obs_range must be {state_dim} positive finite numbers, got {self.obs_range!r}")
             return ranges
-        low, high, bounded = box_bounds(self.observation_space)
+        low, high, bounded = box_bounds(self.policy.state_space)
         return np.where(bounded & (high > low), high - low, self.unbounded_range)
 
     def _build_estimator(self) -> IGMN:

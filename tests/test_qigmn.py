@@ -1099,7 +1099,10 @@ def test_bad_restart_episodes(episode_control: dict, match: str) -> None:
             lambda: SpaceEnv(spaces.Box(0, 255, (32, 32, 3), np.uint8), spaces.Discrete(2)),
             "image observations",
         ),
-        (lambda: SpaceEnv(spaces.Discrete(5), spaces.Discrete(2)), "Box observation spaces.*Discrete"),
+        (
+            lambda: SpaceEnv(spaces.Tuple((spaces.Discrete(5), spaces.Discrete(2))), spaces.Discrete(2)),
+            "Box, Discrete, MultiDiscrete and MultiBinary observation spaces.*Tuple",
+        ),
     ],
 )
 def test_unsupported_spaces_raise_type_error(env: Any, match: str) -> None:

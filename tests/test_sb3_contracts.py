@@ -1,8 +1,9 @@
 """The Stable-Baselines3 contracts that SB3's own tests check on DQN, as QIGMN and IGMNPlanner keep them.
 
 Each contract is tested on both algorithms: QIGMN on CartPole-v1, IGMNPlanner on MountainCar-v0. Where
-their scope differs from DQN's by design (Box observations and Discrete actions only, refused with a
-TypeError naming the space; no torch parameters; the CPU only) the test checks the designed behaviour.
+their scope differs from DQN's by design (Discrete actions only, and Box, Discrete, MultiDiscrete or
+MultiBinary observations, the planner Box ones only: others are refused with a TypeError naming the
+space; no torch parameters; the CPU only) the test checks the designed behaviour.
 """
 
 from __future__ import annotations
@@ -762,9 +763,7 @@ def test_buffer_extend_takes_the_timeouts_rows_as_infos() -> None:
 # ---------------------------------------------------------------------------
 BOX = spaces.Box(-1.0, 1.0, (2,), np.float32)
 UNSUPPORTED: list[tuple[str, spaces.Space, spaces.Space, Callable[[spaces.Space, spaces.Space], spaces.Space]]] = [
-    ("Discrete obs", spaces.Discrete(3), spaces.Discrete(2), lambda o, a: o),
-    ("MultiDiscrete obs", spaces.MultiDiscrete([2, 3]), spaces.Discrete(2), lambda o, a: o),
-    ("MultiBinary obs", spaces.MultiBinary(4), spaces.Discrete(2), lambda o, a: o),
+    ("Tuple obs", spaces.Tuple((spaces.Discrete(3), BOX)), spaces.Discrete(2), lambda o, a: o),
     ("Dict obs", spaces.Dict({"a": BOX, "b": BOX}), spaces.Discrete(2), lambda o, a: o),
     ("image obs", spaces.Box(0, 255, (3, 16, 16), np.uint8), spaces.Discrete(2), lambda o, a: o),
     ("Box action", BOX, spaces.Box(-2.0, 2.0, (1,), np.float32), lambda o, a: a),
@@ -786,6 +785,18 @@ def test_unsupported_spaces_raise_a_type_error_naming_the_space(
 
 @both
 def test_a_vec_env_of_an_unsupported_space_is_refused_too(name: str) -> None:
-    venv: VecEnv = DummyVecEnv([lambda: SpaceEnv(spaces.Discrete(5), spaces.Discrete(2))])
-    with pytest.raises(TypeError, match=re.escape("Discrete(5)")):
+    venv: VecEnv = DummyVecEnv([lambda: SpaceEnv(spaces.Tuple((spaces.Discrete(5),)), spaces.Discrete(2))])
+    with pytest.raises(TypeError, match=re.escape("Tuple(Discrete(5))")):
         ALGOS[name][0](env=venv)
+
+
+# DQN reads these one-hot (SB3's preprocess_obs), and so does QIGMN; the planner's grid spans a Box's bounds.
+ENCODED = [spaces.Discrete(3), spaces.MultiDiscrete([2, 3]), spaces.MultiBinary(4)]
+
+
+@pytest.mark.parametrize("obs_space", ENCODED, ids=str)
+def test_the_planner_refuses_the_observations_qigmn_reads_as_indicators(obs_space: spaces.Space) -> None:
+    with pytest.raises(TypeError, match=re.escape(str(obs_space)) + ".*use QIGMN"):
+        IGMNPlanner(env=SpaceEnv(obs_space, spaces.Discrete(2)))
+    with pytest.raises(TypeError, match=re.escape(str(obs_space))):
+        PlannerPolicy(obs_space, spaces.Discrete(2))
