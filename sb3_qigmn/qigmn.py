@@ -35,6 +35,12 @@ __all__ = ["QIGMN"]
 # The map flips after 10 flat episodes: Acrobot's tuning seeds all saw a signal before that (tuning.md, "Flat returns").
 DEFAULT_PRIOR: dict[str, Any] = {"scale": 10.0, "flat_episodes": 10}
 
+# An unbounded dim whose spread seen is below unbounded_range / UNITS_BAND is read in its own units
+# (QIGMN._unbounded_ranges). Why 30: CartPole's velocities, the unbounded dims the defaults were tuned on,
+# move by 0.1-0.2 in one step at a push force of 6-10, so their spread never falls below 2 / 30 and the rule
+# leaves every run there as it was; the same task in units of a thousandth or a hundredth is far below it.
+UNITS_BAND = 30.0
+
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
 _IGMN_KWARGS_SET_BY_QIGMN = {
     "dim": "the observation and action spaces fix it",
@@ -89,7 +95,10 @@ class QIGMN(StackAlgorithm):
     :param delta: initial std of a component along each observation dim, as a fraction of that dim's
         range (``sigma_ini_i = delta * range_i``).
     :param obs_range: per-dim ranges to use instead of the observation space's ``high - low``.
-    :param unbounded_range: range used for dims whose bounds are infinite (|bound| >= 1e30).
+    :param unbounded_range: range used for dims whose bounds are infinite (|bound| >= 1e30), in the units
+        the defaults assume: while a dim's spread seen is below ``unbounded_range / 30``, each new model
+        reads it in its own units (the spread as its range, and the prior weighing it as a dim of range
+        ``unbounded_range``), so the same task with such dims in smaller units plays alike.
     :param q_init: initial Q-value of the empty model and of a new component's unobserved Q entries;
         > 0 is optimistic. ``"auto"``: 0 until a reward is seen, then each new model starts at the upper
         bound of the returns the rewards seen so far allow, ``max(0, r_max) / (1 - gamma)`` (optimism
@@ -149,6 +158,10 @@ class QIGMN(StackAlgorithm):
     # The largest |reward| of a stored step (reward_scale="auto"); 0 before any. A class attribute, so a
     # model saved before it existed loads with none seen.
     _largest_reward: float = 0.0
+    # Per state dim, the lowest and highest value learned from (the states' units); None before any. Class
+    # attributes, so a model saved before they existed loads with none seen.
+    _state_low: np.ndarray | None = None
+    _state_high: np.ndarray | None = None
 
     def __init__(
         self,
@@ -359,8 +372,22 @@ class QIGMN(StackAlgorithm):
         if weights is not None:
             # x * 1.0 is x exactly: on a task whose unit is 1 the draw is the prior's own, bit for bit.
             weights = weights * self._reward_unit()
+            weights = self._in_state_units(weights)
         centre = None if weights is None or self.prior is None else self.prior.centre
         self.policy.set_estimator(self._build_estimator(), weights, centre)
+
+    def _in_state_units(self, weights: np.ndarray) -> np.ndarray:
+        """The prior's weights for the states' units: the column of an unbounded dim read in its own units
+        (:meth:`_unbounded_ranges`) times ``unbounded_range / range``, so the prior weighs that dim as it
+        would a dim of the spread the defaults assume. Every other column is left as drawn, bit for bit.
+
+        :param weights: array of shape (n_actions, state_dim)
+        """
+        ranges, own = self._unbounded_ranges()
+        if not own.any():
+            return weights
+        factors = np.where(own, self.unbounded_range / ranges, 1.0)
+        return weights * factors[None, :]
 
     def _greedy_actions(self, q: np.ndarray) -> np.ndarray:
         """The training loop's greedy actions, exact ties broken uniformly at random.
@@ -404,7 +431,53 @@ class QIGMN(StackAlgorithm):
                 raise ValueError(f"obs_range must be {state_dim} positive finite numbers, got {self.obs_range!r}")
             return ranges
         low, high, bounded = box_bounds(self.policy.state_space)
-        return np.where(bounded & (high > low), high - low, self.unbounded_range)
+        return np.where(bounded & (high > low), high - low, self._unbounded_ranges()[0])
+
+    def _unbounded_dims(self) -> np.ndarray:
+        """Mask (state_dim,) of the dims without both bounds (or with equal ones), when ``obs_range`` is None."""
+        if self.obs_range is not None:
+            return np.zeros(self.policy.state_dim, dtype=bool)
+        low, high, bounded = box_bounds(self.policy.state_space)
+        return ~(bounded & (high > low))
+
+    def _unbounded_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The range of each dim without bounds, ``unbounded_range``, or the spread of the states learned from
+        where that spread is below ``unbounded_range / UNITS_BAND`` (the dim is then in smaller units than
+        the defaults assume); and the mask of the dims read in their own units.
+
+        Why: ``unbounded_range`` is an absolute scale. It sets a component's initial std on the dim, so on
+        states a thousand times smaller the regression of Q on them stays flat, and the prior ``W . s`` is
+        a thousand times weaker: CartPole-v1 observed in thousandths or hundredths solved 0/10 tuning seeds,
+        8/10 and 9/10 with the rule. Only below: in thousandfold units the absolute range already learned
+        (9/10), and reading them in their own units lowered the first-100 mean from 284 to 151
+        (docs/research/tuning.md, "Observations in other units"). Read at each new model (the first sees
+        no states yet and takes ``unbounded_range``).
+
+        :return: arrays of shape (state_dim,): float ranges (``unbounded_range`` on bounded dims too, unused
+            there) and bool
+        """
+        dim = self.policy.state_dim
+        ranges = np.full(dim, float(self.unbounded_range))
+        if self._state_low is None or self._state_high is None or len(self._state_low) != dim:
+            return ranges, np.zeros(dim, dtype=bool)
+        spread = self._state_high - self._state_low
+        own = self._unbounded_dims() & (spread > 0.0) & (spread < self.unbounded_range / UNITS_BAND)
+        return np.where(own, spread, ranges), own
+
+    def _observe_states(self, states: np.ndarray, next_states: np.ndarray) -> None:
+        """Widen the per-dim range of the states learned from (only on a task with unbounded dims: the rule
+        of :meth:`_unbounded_ranges` reads it; a pass costs two reductions).
+
+        :param states: array of shape (n, state_dim), as the model reads them
+        :param next_states: array of shape (n, state_dim)
+        """
+        if not self._unbounded_dims().any():
+            return
+        low = np.minimum(states.min(axis=0), next_states.min(axis=0))
+        high = np.maximum(states.max(axis=0), next_states.max(axis=0))
+        if self._state_low is not None and self._state_high is not None and len(self._state_low) == len(low):
+            low, high = np.minimum(self._state_low, low), np.maximum(self._state_high, high)
+        self._state_low, self._state_high = low, high
 
     def _build_estimator(self) -> IGMN:
         """The joint IGMN over x = [state (S), Q (A)]."""
@@ -609,6 +682,7 @@ class QIGMN(StackAlgorithm):
             next_states = self._vec_normalize_env.normalize_obs(next_states)
             rewards = self._vec_normalize_env.normalize_reward(rewards)
         self._observe_rewards(rewards)  # the rewards as learned (normalized with VecNormalize)
+        self._observe_states(states, next_states)  # the states' units, as the model reads them
         if self.separate_q_rate:
             self._set_q_rate()
         n = len(actions)

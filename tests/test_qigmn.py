@@ -1403,3 +1403,74 @@ def test_greedy_ties_are_broken_uniformly_and_only_ties_draw() -> None:
     tied = np.array([[1.0, 1.0, 0.0]] * 4000)
     counts = np.bincount(model._greedy_actions(tied), minlength=3)
     assert counts[2] == 0 and abs(counts[0] - 2000) < 200  # about half each (binomial sd 32)
+
+
+def _cartpole_observed_in(scale: float) -> str:
+    """CartPole-v1 with every observation times ``scale``, in a Box that declares no bounds."""
+    env_id = f"sb3_qigmn_test/CartPoleObservationsTimes{scale:g}-v1"
+    if env_id not in gym.registry:
+        box = spaces.Box(-np.inf, np.inf, (4,), np.float32)
+        gym.register(
+            env_id,
+            entry_point=lambda: gym.wrappers.TransformObservation(
+                gym.make("CartPole-v1").unwrapped, lambda o: (o * scale).astype(np.float32), box
+            ),
+            max_episode_steps=500,
+            reward_threshold=475.0,
+        )
+    return env_id
+
+
+def test_the_defaults_play_the_same_episodes_in_any_smaller_observation_units() -> None:
+    """Unbounded dims a thousand and ten thousand times smaller than the defaults assume: each new model
+    reads them in their own units (their spread seen), so both tasks play the same episodes; with the
+    absolute range (obs_range fixed at 2, the rule off) every model plays about 9 steps."""
+    rule = _episode_lengths(QIGMN(_cartpole_observed_in(1e-3), seed=7), 25)
+    assert _episode_lengths(QIGMN(_cartpole_observed_in(1e-4), seed=7), 25) == rule
+    absolute = _episode_lengths(QIGMN(_cartpole_observed_in(1e-3), seed=7, obs_range=[2.0] * 4), 25)
+    assert max(rule) > 2 * max(absolute)
+
+
+class _HalfBounded(gym.Env):
+    """Dim 0 bounded in [-1, 1]; dims 1-3 unbounded."""
+
+    observation_space = spaces.Box(
+        np.array([-1.0, -np.inf, -np.inf, -np.inf]), np.array([1.0, np.inf, np.inf, np.inf]), dtype=np.float64
+    )
+    action_space = spaces.Discrete(2)
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return np.zeros(4), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        return np.zeros(4), 0.0, True, False, {}
+
+
+def test_an_unbounded_dim_outside_the_band_is_read_in_its_own_units() -> None:
+    """Against the numbers: a spread of 0.001 is below 2 / 30 (read in its own units); 1.0 and 500 are not
+    (the default range 2), and the bounded dim keeps its bounds' range whatever its spread."""
+    model = QIGMN(_HalfBounded(), seed=0)
+    states = np.array([[0.0, 0.0, 0.0, -200.0], [0.001, 0.001, 1.0, 300.0]])
+    model._observe_states(states, states[::-1])
+    ranges, own = model._unbounded_ranges()
+    np.testing.assert_array_equal(own, [False, True, False, False])
+    np.testing.assert_allclose(model._observation_ranges(), [2.0, 0.001, 2.0, 2.0])
+    np.testing.assert_allclose(model._build_estimator().sigma_ini[:4], 0.1 * np.array([2.0, 0.001, 2.0, 2.0]))
+    weights = np.ones((2, 4))
+    np.testing.assert_allclose(model._in_state_units(weights), [[1.0, 2000.0, 1.0, 1.0]] * 2)
+    # A wider spread later widens the range: the running bounds of every state learned from.
+    model._observe_states(np.array([[0.0, -0.001, 0.0, 0.0]]), np.array([[0.0, 0.0, 0.0, 0.0]]))
+    np.testing.assert_allclose(model._observation_ranges()[1], 0.002)
+
+
+def test_the_states_units_are_left_alone_on_bounded_tasks_and_saved(tmp_path: Path) -> None:
+    model = QIGMN("CartPole-v1", seed=0).learn(600)
+    assert not model._unbounded_ranges()[1].any()  # CartPole's velocities stay inside the band
+    assert model._state_low is not None and model._state_low[1] < 0.0 < model._state_high[1]
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m")
+    np.testing.assert_array_equal(loaded._state_low, model._state_low)
+    np.testing.assert_array_equal(loaded._state_high, model._state_high)
+    bounded = QIGMN("Acrobot-v1", seed=0).learn(600)
+    assert bounded._state_low is None  # no unbounded dim: nothing tracked
