@@ -54,6 +54,16 @@ def bounds_scaling(space: spaces.Box) -> tuple[np.ndarray, np.ndarray]:
     return centre, half
 
 
+def _next_observations(new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> list[Any]:
+    """Each env's observation after a step: its terminal observation where the episode ended (the VecEnv
+    has already reset it, so ``new_obs`` holds the next episode's first), else its row of ``new_obs``."""
+    observations = []
+    for i in range(len(dones)):
+        terminal = infos[i].get("terminal_observation") if dones[i] else None
+        observations.append(new_obs[i] if terminal is None else terminal)
+    return observations
+
+
 SelfStackAlgorithm = TypeVar("SelfStackAlgorithm", bound="StackAlgorithm")
 
 
@@ -66,8 +76,6 @@ class StackAlgorithm(OffPolicyAlgorithm):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {}
-    # Whether the algorithm takes Discrete, MultiDiscrete and MultiBinary observations (read as indicators).
-    _encoded_observations: ClassVar[bool] = True
     policy: ArrayQPolicy
     replay_buffer: LIFOReplayBuffer
     exploration_schedule: Schedule
@@ -119,7 +127,9 @@ class StackAlgorithm(OffPolicyAlgorithm):
         )
         if self.env is not None:
             try:
-                check_spaces(self.observation_space, self.action_space, type(self).__name__, self._encoded_observations)
+                # The policy class says whether it reads Discrete-like observations (the planner's does not).
+                encoded = getattr(self.policy_class, "encoded_observations", True)
+                check_spaces(self.observation_space, self.action_space, type(self).__name__, encoded)
             except TypeError:
                 self.env.close()
                 raise
@@ -289,9 +299,7 @@ class StackAlgorithm(OffPolicyAlgorithm):
     def _check_encodable(self, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
         """Raise a ValueError naming the env whose next (or terminal) observation is outside a Discrete,
         MultiDiscrete or MultiBinary observation space (its indicators do not exist)."""
-        for i in range(len(dones)):
-            obs_i = infos[i].get("terminal_observation") if dones[i] else None
-            obs_i = new_obs[i] if obs_i is None else obs_i
+        for i, obs_i in enumerate(_next_observations(new_obs, dones, infos)):
             try:
                 self.policy.obs_to_states(np.asarray(obs_i)[None])
             except ValueError:
@@ -305,9 +313,7 @@ class StackAlgorithm(OffPolicyAlgorithm):
         self, new_obs: np.ndarray, reward: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
     ) -> None:
         """Raise a ValueError naming the env whose next (or terminal) observation or reward is not finite."""
-        for i in range(len(dones)):
-            obs_i = infos[i].get("terminal_observation") if dones[i] else None
-            obs_i = new_obs[i] if obs_i is None else obs_i
+        for i, obs_i in enumerate(_next_observations(new_obs, dones, infos)):
             if not (np.all(np.isfinite(obs_i)) and np.isfinite(reward[i])):
                 what = "reward" if np.all(np.isfinite(obs_i)) else "observation"
                 raise ValueError(
@@ -331,7 +337,8 @@ class StackAlgorithm(OffPolicyAlgorithm):
         raise NotImplementedError
 
     def _stack_arrays(self, stack: StackContents) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A popped stack's raw states and next states, (n, state_dim) float64, and actions, (n,) int64."""
+        """A popped stack's states and next states as the model reads them (not normalized), (n, state_dim)
+        float64, and actions, (n,) int64."""
         n = len(stack.rewards)
         states = self.policy.obs_to_states(stack.observations)
         next_states = self.policy.obs_to_states(stack.next_observations)

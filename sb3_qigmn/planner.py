@@ -95,7 +95,6 @@ class IGMNPlanner(StackAlgorithm):
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"PlannerPolicy": PlannerPolicy}
     policy: PlannerPolicy
-    _encoded_observations: ClassVar[bool] = False  # the grid spans a Box's bounds
 
     def __init__(
         self,

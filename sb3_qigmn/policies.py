@@ -161,9 +161,10 @@ def _indicator_rows(values: np.ndarray, starts: np.ndarray, sizes: np.ndarray, s
     :return: array of shape (n, sum(sizes)), float64: a 1 at each sub-space's offset plus its index
     """
     index = values - starts
-    if not (np.array_equal(index, np.round(index)) and np.all((index >= 0) & (index < sizes))):
-        bad = np.flatnonzero(~np.all((index >= 0) & (index < sizes) & (index == np.round(index)), axis=1))
-        raise ValueError(f"observation rows {bad.tolist()} are not in the observation space {space}")
+    inside = np.all((index >= 0) & (index < sizes) & (index == np.round(index)), axis=1)
+    if not inside.all():
+        bad = np.flatnonzero(~inside).tolist()
+        raise ValueError(f"observation rows {bad} are not in the observation space {space}")
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     states = np.zeros((len(values), int(np.sum(sizes))))
     states[np.arange(len(values))[:, None], (offsets + index).astype(np.int64)] = 1.0
@@ -178,21 +179,20 @@ def encode_observations(observations: np.ndarray, observation_space: spaces.Spac
     """
     if isinstance(observation_space, spaces.Box):
         return np.asarray(observations, dtype=np.float64).reshape(-1, int(np.prod(observation_space.shape)))
-    obs = np.asarray(observations)
-    if not all_finite(obs.astype(np.float64)):
+    obs = np.asarray(observations, dtype=np.float64)
+    if not all_finite(obs):
         raise ValueError(f"observations contain NaN or inf (observation space {observation_space})")
     if isinstance(observation_space, spaces.Discrete):
-        values = obs.astype(np.float64).reshape(-1, 1)
         start, size = np.array([observation_space.start]), np.array([observation_space.n])
-        return _indicator_rows(values, start, size, observation_space)
+        return _indicator_rows(obs.reshape(-1, 1), start, size, observation_space)
     if isinstance(observation_space, spaces.MultiDiscrete):
         sizes = np.asarray(observation_space.nvec).reshape(-1)  # start: gymnasium >= 1.0 (0 before)
-        values = obs.astype(np.float64).reshape(-1, len(sizes))
         starts = np.broadcast_to(np.asarray(getattr(observation_space, "start", 0)).reshape(-1), sizes.shape)
-        return _indicator_rows(values, starts, sizes, observation_space)
-    bits = obs.astype(np.float64).reshape(-1, int(np.prod(observation_space.shape)))
-    if not np.all((bits == 0.0) | (bits == 1.0)):
-        bad = np.flatnonzero(~np.all((bits == 0.0) | (bits == 1.0), axis=1)).tolist()
+        return _indicator_rows(obs.reshape(-1, len(sizes)), starts, sizes, observation_space)
+    bits = obs.reshape(-1, int(np.prod(observation_space.shape)))
+    inside = np.all((bits == 0.0) | (bits == 1.0), axis=1)
+    if not inside.all():
+        bad = np.flatnonzero(~inside).tolist()
         raise ValueError(f"observation rows {bad} are not in the observation space {observation_space}")
     return bits
 

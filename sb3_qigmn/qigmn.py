@@ -430,8 +430,8 @@ class QIGMN(StackAlgorithm):
             if ranges.shape != (state_dim,) or not np.all(np.isfinite(ranges) & (ranges > 0)):
                 raise ValueError(f"obs_range must be {state_dim} positive finite numbers, got {self.obs_range!r}")
             return ranges
-        low, high, bounded = box_bounds(self.policy.state_space)
-        return np.where(bounded & (high > low), high - low, self._unbounded_ranges()[0])
+        low, high, _ = box_bounds(self.policy.state_space)
+        return np.where(self._unbounded_dims(), self._unbounded_ranges()[0], high - low)
 
     def _unbounded_dims(self) -> np.ndarray:
         """Mask (state_dim,) of the dims without both bounds (or with equal ones), when ``obs_range`` is None."""
