@@ -74,8 +74,10 @@ class EpisodeControl:
         starts a new model at once, mid-episode (:meth:`cut_try`), and judges each model on the return of
         its own try (the episode's return less what it had earned before the model began). A try cut
         short by the time limit after it began mid-episode is not judged: its model plays the next
-        episode whole. Needs ``restart_episodes=1`` (a lost try ends its model). False: every try is
-        a whole episode.
+        episode whole. On a task that pays costs and has no time limit, a try (kept or not) that has
+        played as many steps as the algorithm's stack holds without its episode ending has lost too
+        (:meth:`cut_endless_try`). Needs ``restart_episodes=1`` (a lost try ends its model). False: every
+        try is a whole episode.
     """
 
     # The best return reachable, when the algorithm can tell it from what the task publishes and pays (a
@@ -207,6 +209,29 @@ class EpisodeControl:
         self._unfrozen_in_a_row = 0
         self.n_restarts += 1
         return EpisodeEvent("restart", f"the try's return {try_return:.1f} fell below the threshold {threshold:.1f}")
+
+    def cut_endless_try(self, try_return: float, steps: int) -> EpisodeEvent:
+        """A ``"restart"`` event for a try that has played ``steps`` steps without its episode ending, on a
+        task that pays costs (every reward seen <= 0) and has no time limit; the caller decides that.
+
+        Why: such an episode may never end (CliffWalking's walker that paces between two cells, with no
+        time limit), and a model is judged, replaced or thawed only at the end of its try, so the
+        defaults played one model for good and never learned (CliffWalking-v1: no episode ended in
+        20,000 steps). Costs only, so an endless try costs without bound: it has lost, kept or not (a
+        model kept on an earlier try is left too). Its return so far counts as a return seen on the low
+        side of the span only, never as a best (the whole episode would have cost more), so that a first
+        try that ends is measured against it. Counts as an unfrozen try (a restart), as :meth:`cut_try`.
+
+        :param try_return: the lowest return so far of the present model's tries under way (one per env)
+        :param steps: the steps the longest of those tries has played
+        """
+        self._worst = min(self._worst, float(try_return))
+        self.frozen = False
+        self._spell = []
+        self._returns.clear()
+        self._unfrozen_in_a_row = 0
+        self.n_restarts += 1
+        return EpisodeEvent("restart", f"the try played {steps} steps (return {try_return:.1f}) without an end")
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # An EpisodeControl pickled (saved with a QIGMN) by a version before lost tries were cut judged whole episodes.

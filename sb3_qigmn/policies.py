@@ -140,7 +140,9 @@ def state_space(observation_space: spaces.Space) -> spaces.Box:
 
     Why indicators: a Discrete observation's index is a label, not a position (state 3 is not between
     states 2 and 4), so a model linear in the state would read an order that is not there. One-hot, as
-    SB3's ``preprocess_obs`` gives DQN, a single component's Q is a table over the states.
+    SB3's ``preprocess_obs`` gives DQN, a single component's Q is linear in the indicators: a table's
+    shape, one value per state (learned slowly from one action's target at a time: docs/research/tuning.md,
+    "One-hot states").
     """
     if isinstance(observation_space, spaces.Box):
         return observation_space

@@ -313,14 +313,19 @@ class QIGMN(StackAlgorithm):
             return None
 
     def _read_time_limit(self) -> int | None:
-        """``spec.max_episode_steps`` of the first env (None without a spec or a limit)."""
+        """The first env's time limit: ``spec.max_episode_steps``, else the limit of a ``TimeLimit`` it is
+        wrapped in without a spec (``TimeLimit(MyEnv(), n)``); None when it publishes neither."""
         limit = getattr(self._first_env_spec(), "max_episode_steps", None)
+        if limit is None and self.env is not None and self.env.has_attr("_max_episode_steps"):
+            # has_attr first: a SubprocVecEnv worker dies on a get_attr of an attribute its env lacks.
+            limit = self.env.get_attr("_max_episode_steps", indices=[0])[0]
         return int(limit) if isinstance(limit, (int, np.integer)) and limit >= 1 else None
 
     def _reset_tries(self) -> None:
         """Forget the episodes under way (``cut_lost_tries``' bookkeeping): a new buffer, env or reset."""
         self._episode_return = np.zeros(self.n_envs)  # each env's raw return so far in its episode
         self._episode_steps = np.zeros(self.n_envs, dtype=np.int64)  # and its steps so far
+        self._try_steps = np.zeros(self.n_envs, dtype=np.int64)  # the steps of it played by the present model
         self._try_start = np.zeros(self.n_envs)  # the part of it earned before the present model began
         self._mid_try = np.zeros(self.n_envs, dtype=bool)  # whether the present model began mid-episode there
 
@@ -578,7 +583,7 @@ class QIGMN(StackAlgorithm):
                 returns.append(float(infos[i]["episode"]["r"]) - self._try_start[i])
             # The episode is over: a restart now starts the env's next try at its first step (this step's
             # reward is added, then cleared, when the transition is stored).
-            self._episode_return[i], self._episode_steps[i] = 0.0, 0
+            self._episode_return[i], self._episode_steps[i], self._try_steps[i] = 0.0, 0, 0
             self._try_start[i], self._mid_try[i] = 0.0, False
         return returns
 
@@ -598,6 +603,7 @@ class QIGMN(StackAlgorithm):
         if self._cuts_tries() and self._max_reward <= 0.0:  # its tries begin now in the episodes under way
             self._try_start[:] = self._episode_return
             self._mid_try[:] = self._episode_steps > 0
+            self._try_steps[:] = 0
         if not self.episode_control.restart_learns_episode:
             # Every env's stack: the ending env's last step is stored after this call, into it.
             self._stale_stacks[:] = True
@@ -631,19 +637,36 @@ class QIGMN(StackAlgorithm):
             return
         self._episode_return += raw
         self._episode_steps += 1
+        self._try_steps += 1
         ended = np.asarray(dones, dtype=bool).reshape(-1)
-        self._episode_return[ended], self._episode_steps[ended] = 0.0, 0
+        self._episode_return[ended], self._episode_steps[ended], self._try_steps[ended] = 0.0, 0, 0
 
     def _on_step(self) -> None:
         """A new model at once when the present one's try has lost (``cut_lost_tries``), then SB3's step."""
-        control = self.episode_control
         # Cheap tests first: on a task that pays rewards > 0 (CartPole) no try is ever cut.
-        if self._cuts_tries() and not control.frozen and self._max_reward <= 0.0:  # type: ignore[union-attr]
+        if self._cuts_tries() and self._max_reward <= 0.0:
+            self._cut_tries()
+        super()._on_step()
+
+    def _cut_tries(self) -> None:
+        """On a task that pays costs, end the present model's tries under way when they have lost.
+
+        Without a time limit a try ends, kept or not, once it has played ``buffer_size`` steps, the
+        stack's depth (the paper's episode length): its episode may never end, and a model is judged
+        only at the end of its try (:meth:`EpisodeControl.cut_endless_try`). Else an unfrozen try is cut
+        once its return has fallen below a published threshold (:meth:`EpisodeControl.cut_try`).
+        """
+        control = self.episode_control
+        assert isinstance(control, EpisodeControl)
+        if self._time_limit is None and (steps := int(self._try_steps.max())) >= self.buffer_size:
             worst = float(np.min(self._episode_return - self._try_start))
-            event = control.cut_try(worst, self._max_reward)  # type: ignore[union-attr]
+            self._on_event(control.cut_endless_try(worst, steps))
+            if self.prior is not None:  # it says as little as a flat episode: it counts toward the map's flip
+                self.prior.episodes_ended(1, control.has_span)
+        elif not control.frozen:
+            event = control.cut_try(float(np.min(self._episode_return - self._try_start)), self._max_reward)
             if event is not None:
                 self._on_event(event)
-        super()._on_step()
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         last_obs = self._last_obs

@@ -442,6 +442,23 @@ def test_no_cut_at_the_adaptive_threshold() -> None:
     assert control.cut_try(-1e6, -1.0) is None and control.n_restarts == 3  # the episodes' restarts only
 
 
+def test_an_endless_try_sets_the_low_end_of_the_span_only() -> None:
+    """A try cut for its length (no time limit, costs only) is lost: its return so far widens the span
+    from below, never the best, so the first try that ends is measured against it (hand-computed)."""
+    control = _cutting(None)
+    event = control.cut_endless_try(-500.0, 500)
+    assert event == EpisodeEvent("restart", "the try played 500 steps (return -500.0) without an end")
+    assert control.n_restarts == 1 and control._worst == -500.0 and control._best == -math.inf
+    assert not control.has_span and control.threshold is None  # no try has ended: nothing to keep yet
+    # The first try that ends (-20): span 480, threshold -20 - 48 = -68, so it is kept at once.
+    assert _kinds(control.end_episodes([-20.0])) == ["frozen"]
+    assert control.threshold == pytest.approx(-68.0)
+    # A kept model whose next try does not end either has lost too: left, and counted as a restart.
+    event = control.cut_endless_try(-30.0, 500)
+    assert event.kind == "restart" and not control.frozen and control._spell == [] and control.n_restarts == 2
+    assert control._worst == -500.0 and control._best == -20.0  # -30 is neither a new worst nor a best
+
+
 def test_an_episode_control_pickled_before_cuts_judges_whole_episodes() -> None:
     old = EpisodeControl.__new__(EpisodeControl)
     state = {k: v for k, v in _cutting().__dict__.items() if k != "cut_lost_tries"}

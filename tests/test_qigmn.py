@@ -16,6 +16,7 @@ from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
 from sb3_qigmn import IGMN, QIGMN, IGMNPolicy, LIFOReplayBuffer
@@ -583,6 +584,64 @@ def test_every_env_starts_a_new_try_at_a_cut() -> None:
     assert model.episode_control.n_restarts == 1
     model.learn(2 * 6, reset_num_timesteps=False)
     assert model.episode_control.n_restarts == 2
+
+
+class Corridor(gym.Env):
+    """A walk from cell 0 to cell ``length`` (terminates there); action 1 steps right, 0 left (a wall at 0).
+    Pays ``reward`` a step; no time limit and no spec. obs = [1 + cell], never 0, so a linear prior prefers
+    one action everywhere: a model that prefers left paces at the wall for good."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, length: int = 5, reward: float = -1.0) -> None:
+        self.observation_space = spaces.Box(1.0, 1.0 + length, (1,), np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.length, self.reward, self.cell = length, reward, 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.cell = 0
+        return np.array([1.0], np.float32), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.cell = max(0, self.cell + (1 if action == 1 else -1))
+        return np.array([1.0 + self.cell], np.float32), self.reward, self.cell >= self.length, False, {}
+
+
+def _corridor_returns(env: gym.Env, seed: int, steps: int = 3000) -> tuple[QIGMN, list[float], list[int]]:
+    """The defaults (a stack of 50 steps) on ``env`` for ``steps`` steps: the model, returns and lengths."""
+    monitored = Monitor(env)
+    model = QIGMN(env=monitored, buffer_size=50, seed=seed)
+    model.learn(steps)
+    return model, list(monitored.get_episode_rewards()), list(monitored.get_episode_lengths())
+
+
+def test_a_try_without_an_end_hands_over_after_a_stack() -> None:
+    """No time limit, costs only: a try that has played ``buffer_size`` steps without an end has lost and a
+    new model takes over mid-episode. Before the rule, 5 of these 8 seeds kept a model that paced at the
+    wall for all 3,000 steps (0 to 2 episodes ended); with it every seed ends 100 episodes or more, most of
+    its last 20 the straight walk of 5 cells (-5)."""
+    for seed in range(8):
+        model, returns, _ = _corridor_returns(Corridor(), seed)
+        assert model._time_limit is None and model.episode_control.n_restarts >= 1, seed
+        assert len(returns) >= 100 and np.median(returns[-20:]) == -5.0, (seed, len(returns), returns[-20:])
+
+
+def test_a_time_limit_read_from_its_wrapper_is_no_endless_try() -> None:
+    """``TimeLimit(env, n)`` without a spec publishes its limit: the model reads it, and a model that paces
+    at the wall plays its episode to the limit (1,000 steps), not cut at the stack's 50."""
+    first_lengths = []
+    for seed in range(8):
+        model, _, lengths = _corridor_returns(TimeLimit(Corridor(), 1000), seed)
+        assert model._time_limit == 1000
+        first_lengths.append(lengths[0])
+    assert max(first_lengths) == 1000, first_lengths
+
+
+def test_a_task_that_pays_rewards_is_never_cut_for_its_length() -> None:
+    """Without a time limit an endless episode of rewards > 0 is what the agent wants: no try is cut."""
+    model, returns, _ = _corridor_returns(Corridor(length=10**9, reward=1.0), 0, steps=1000)
+    assert returns == [] and model.episode_control.n_restarts == 0
 
 
 def test_auto_q_bounds_and_optimism_come_from_the_rewards_seen() -> None:
