@@ -5,7 +5,8 @@ one-hot cells learns fixed targets per (cell, action), uniform in [-100, 0], wit
 passes over the cells in random order. Three ways: one action's target per update (as Q-learning gives
 them: the other Q entries missing), all four per update (nothing missing), and one per update with
 ``missing_covariance="impute"``. Prints the RMSE of the recalled Q-values against the targets, and the
-share of cells whose best action is recalled, after 1, 5 and 20 passes (tuning.md, "One-hot states").
+share of cells whose best action is recalled, after 1, 5 and 20 passes; then each action's slope of the
+recalled Q-values on the targets when 1, 2 or 4 actions are learned (tuning.md, "One-hot states").
 
     python docs/research/one_hot_table.py
 """
@@ -57,9 +58,36 @@ def run(kwargs: dict[str, Any], joint: bool, passes: int = 20) -> list[str]:
     return figures
 
 
+def slopes(kwargs: dict[str, Any], n_actions: int, passes: int = 20) -> list[float]:
+    """Per action, the slope of the recalled Q-values on the targets over the 48 cells, after ``passes``
+    passes in which only the first ``n_actions`` actions are learned, one target per update."""
+    from sb3_qigmn import QIGMN
+
+    model = QIGMN(gym.make("CliffWalking-v1"), prior=None, episode_control=None, seed=0, **kwargs)
+    igmn, cells = model.igmn, 48
+    rng = np.random.default_rng(0)
+    truth = rng.uniform(-100.0, 0.0, size=(cells, 4))
+    for _ in range(passes):
+        for cell in rng.permutation(cells):
+            noisy = truth[cell] + rng.normal(0.0, 1.0, 4)
+            for action in range(n_actions):
+                igmn.learn(one_update(cells, int(cell), noisy, action))
+    q = np.array([igmn.recall(np.eye(cells)[c], cells) for c in range(cells)])
+    return [float(np.polyfit(truth[:, a], q[:, a], 1)[0]) for a in range(n_actions)]
+
+
 def main() -> None:
     for label, kwargs, joint in WAYS:
         print(f"{label}: " + "; ".join(run(kwargs, joint)))
+    # Under "keep" an entry missing from an update keeps its mean and variance, and its covariances with
+    # the observed entries decay by sqrt(1 - w); observed, they move to (1 - w) c + w C. At equilibrium,
+    # with the entry observed in a share f of the updates, c = f C / (f + (1 - f) / 2) = 2 f / (1 + f) C,
+    # while the state's variance is exact: each action's slope on the state is shrunk by 2 f / (1 + f).
+    for name, kwargs in (("keep", {}), ("impute", {"igmn_kwargs": {"missing_covariance": "impute"}})):
+        for n_actions in (1, 2, 4):
+            f = 1.0 / n_actions
+            measured = ", ".join(f"{v:.3f}" for v in slopes(kwargs, n_actions))
+            print(f"{name}, {n_actions} action(s) learned: slopes {measured} (2f/(1+f) = {2 * f / (1 + f):.3f})")
 
 
 if __name__ == "__main__":
