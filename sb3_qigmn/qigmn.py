@@ -13,6 +13,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch as th
+from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
@@ -316,10 +317,11 @@ class QIGMN(StackAlgorithm):
         """The first env's time limit: ``spec.max_episode_steps``, else the limit of a ``TimeLimit`` it is
         wrapped in without a spec (``TimeLimit(MyEnv(), n)``); None when it publishes neither."""
         limit = getattr(self._first_env_spec(), "max_episode_steps", None)
-        if limit is None and self.env is not None and self.env.has_attr("_max_episode_steps"):
-            # has_attr first: a SubprocVecEnv worker dies on a get_attr of an attribute its env lacks.
+        if limit is None and self.env is not None and self.env.env_is_wrapped(TimeLimit, indices=[0])[0]:
+            # Asked first: a SubprocVecEnv worker dies on a get_attr of an attribute its env lacks.
             limit = self.env.get_attr("_max_episode_steps", indices=[0])[0]
-        return int(limit) if isinstance(limit, (int, np.integer)) and limit >= 1 else None
+        is_count = isinstance(limit, (int, np.integer)) and not isinstance(limit, bool)
+        return int(limit) if is_count and limit >= 1 else None
 
     def _reset_tries(self) -> None:
         """Forget the episodes under way (``cut_lost_tries``' bookkeeping): a new buffer, env or reset."""
@@ -579,13 +581,27 @@ class QIGMN(StackAlgorithm):
             return [float(infos[i]["episode"]["r"]) for i in ended]
         returns = []
         for i in ended:
-            if not (self._mid_try[i] and infos[i].get("TimeLimit.truncated", False)):
+            if not (self._mid_try[i] and (infos[i].get("TimeLimit.truncated", False) or self._unjudged_mid_tries())):
                 returns.append(float(infos[i]["episode"]["r"]) - self._try_start[i])
             # The episode is over: a restart now starts the env's next try at its first step (this step's
             # reward is added, then cleared, when the transition is stored).
             self._episode_return[i], self._episode_steps[i], self._try_steps[i] = 0.0, 0, 0
             self._try_start[i], self._mid_try[i] = 0.0, False
         return returns
+
+    def _unjudged_mid_tries(self) -> bool:
+        """Whether a try that began mid-episode and ended with its episode goes unjudged (its model then
+        plays the next episode whole): without a time limit, at the adaptive threshold.
+
+        Why: there such tries follow a try cut for its length, from wherever it left the task, often
+        nearer the goal than any whole episode starts (a corridor's walker a few cells from its end), so
+        their returns beat every whole episode's; as the best return seen, that set a thaw bar above what
+        any whole try earns, and every kept model was left after a few episodes (a corridor whose whole
+        walk returns -5: a mid-episode try's -3 left each model that walked it, 68 restarts in 3,000
+        steps). A published threshold is a fixed bar, so tries are judged there as at a lost-try cut.
+        """
+        control = self.episode_control
+        return self._time_limit is None and isinstance(control, EpisodeControl) and control.freeze_threshold is None
 
     def _on_event(self, event: EpisodeEvent) -> None:
         """Act on an episode-control decision (and print it with ``verbose=2``)."""

@@ -619,12 +619,17 @@ def _corridor_returns(env: gym.Env, seed: int, steps: int = 3000) -> tuple[QIGMN
 def test_a_try_without_an_end_hands_over_after_a_stack() -> None:
     """No time limit, costs only: a try that has played ``buffer_size`` steps without an end has lost and a
     new model takes over mid-episode. Before the rule, 5 of these 8 seeds kept a model that paced at the
-    wall for all 3,000 steps (0 to 2 episodes ended); with it every seed ends 100 episodes or more, most of
-    its last 20 the straight walk of 5 cells (-5)."""
+    wall for all 3,000 steps (0 to 2 episodes ended); with it every seed ends 100 episodes or more, the last 10
+    the straight walk of 5 cells (-5), on a kept model. A try that began where a cut one left off is not
+    judged at this adaptive threshold, so no best above the whole walk's -5 is ever seen (one did: a 3-step
+    try from a walker mid-way set the best at -3, and each model that walked -5 was left; seed 4 restarted
+    68 times and its last 10 episodes were not all -5)."""
     for seed in range(8):
         model, returns, _ = _corridor_returns(Corridor(), seed)
-        assert model._time_limit is None and model.episode_control.n_restarts >= 1, seed
-        assert len(returns) >= 100 and np.median(returns[-20:]) == -5.0, (seed, len(returns), returns[-20:])
+        control = model.episode_control
+        assert model._time_limit is None and control.n_restarts >= 1, seed
+        assert len(returns) >= 100 and returns[-10:] == [-5.0] * 10, (seed, len(returns), returns[-10:])
+        assert control._best == -5.0 and control.frozen, (seed, control._best)
 
 
 def test_a_time_limit_read_from_its_wrapper_is_no_endless_try() -> None:
@@ -636,6 +641,15 @@ def test_a_time_limit_read_from_its_wrapper_is_no_endless_try() -> None:
         assert model._time_limit == 1000
         first_lengths.append(lengths[0])
     assert max(first_lengths) == 1000, first_lengths
+
+
+def test_the_time_limit_is_the_first_envs() -> None:
+    """Read from the first env's spec or its ``TimeLimit`` wrapper, as the threshold is; none without either."""
+    wrapped_first = DummyVecEnv([lambda: TimeLimit(Corridor(), 77), lambda: Corridor()])
+    assert QIGMN(env=wrapped_first, seed=0)._read_time_limit() == 77
+    bare_first = DummyVecEnv([lambda: Corridor(), lambda: TimeLimit(Corridor(), 77)])
+    assert QIGMN(env=bare_first, seed=0)._read_time_limit() is None
+    assert QIGMN(env=gym.make("CartPole-v1", max_episode_steps=66), seed=0)._read_time_limit() == 66
 
 
 def test_a_task_that_pays_rewards_is_never_cut_for_its_length() -> None:
