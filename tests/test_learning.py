@@ -95,13 +95,14 @@ def test_the_defaults_learn_cartpole() -> None:
 @pytest.mark.slow
 def test_the_defaults_learn_without_a_published_threshold() -> None:
     """The same on a CartPole that publishes no threshold (the adaptive threshold), over 200 episodes: the
-    median of seeds 0-2 averages far above random over episodes 150-200. Slower to get there than with a
-    published threshold: a model kept on a plateau below the best return is left only once its returns
-    show it (docs/design.md, "The defaults"); seed 0 stays on such a plateau (about 60) for 200 episodes.
+    median of seeds 0-2 averages near the cap over episodes 150-200. Its ``TimeLimit`` wrapper publishes
+    the limit (read without a spec), so the best return is known (500, the return ceiling: docs/design.md,
+    "The defaults"): seeds 0-2 average 480.6, 500 and 500 there. Before the wrapper was read, seed 0 stayed
+    on a plateau model (about 60) for 200 episodes.
     """
     means = []
     for seed in (0, 1, 2):
         env = TimeLimit(_UnpublishedCartPole(), max_episode_steps=500)
         assert env.spec is None
         means.append(float(np.mean(_default_returns(env, seed, 200)[150:])))
-    assert sorted(means)[1] > 150.0, means
+    assert sorted(means)[1] > 400.0, means
