@@ -178,9 +178,7 @@ class EpisodeControl:
             self._unfrozen_in_a_row = 0 if self.frozen else self._unfrozen_in_a_row + 1
             if self.restart_episodes is not None and self._unfrozen_in_a_row >= self.restart_episodes:
                 n = self._unfrozen_in_a_row
-                self._returns.clear()
-                self._unfrozen_in_a_row = 0
-                self.n_restarts += 1
+                self._count_restart()
                 events.append(EpisodeEvent("restart", f"{n} episode{'s' if n != 1 else ''} in a row unfrozen"))
         return events
 
@@ -205,9 +203,7 @@ class EpisodeControl:
         threshold = self.freeze_threshold
         if threshold is None or threshold >= 0.0 or not try_return < threshold:
             return None
-        self._returns.clear()
-        self._unfrozen_in_a_row = 0
-        self.n_restarts += 1
+        self._count_restart()
         return EpisodeEvent("restart", f"the try's return {try_return:.1f} fell below the threshold {threshold:.1f}")
 
     def cut_endless_try(self, try_return: float, steps: int) -> EpisodeEvent:
@@ -228,10 +224,14 @@ class EpisodeControl:
         self._worst = min(self._worst, float(try_return))
         self.frozen = False
         self._spell = []
+        self._count_restart()
+        return EpisodeEvent("restart", f"the try played {steps} steps (return {try_return:.1f}) without an end")
+
+    def _count_restart(self) -> None:
+        """A new model follows: its returns are judged alone, and the count of unfrozen episodes restarts."""
         self._returns.clear()
         self._unfrozen_in_a_row = 0
         self.n_restarts += 1
-        return EpisodeEvent("restart", f"the try played {steps} steps (return {try_return:.1f}) without an end")
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # An EpisodeControl pickled (saved with a QIGMN) by a version before lost tries were cut judged whole episodes.

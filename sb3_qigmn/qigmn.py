@@ -675,14 +675,17 @@ class QIGMN(StackAlgorithm):
         control = self.episode_control
         assert isinstance(control, EpisodeControl)
         if self._time_limit is None and (steps := int(self._try_steps.max())) >= self.buffer_size:
-            worst = float(np.min(self._episode_return - self._try_start))
-            self._on_event(control.cut_endless_try(worst, steps))
+            self._on_event(control.cut_endless_try(self._worst_try_return(), steps))
             if self.prior is not None:  # it says as little as a flat episode: it counts toward the map's flip
                 self.prior.episodes_ended(1, control.has_span)
         elif not control.frozen:
-            event = control.cut_try(float(np.min(self._episode_return - self._try_start)), self._max_reward)
+            event = control.cut_try(self._worst_try_return(), self._max_reward)
             if event is not None:
                 self._on_event(event)
+
+    def _worst_try_return(self) -> float:
+        """The lowest return so far of the present model's tries under way (one per env)."""
+        return float(np.min(self._episode_return - self._try_start))
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         last_obs = self._last_obs
