@@ -17,7 +17,7 @@ import numpy as np
 
 from sb3_qigmn.igmn import is_finite_real
 
-__all__ = ["EpisodeControl", "EpisodeEvent", "RandomPrior", "as_episode_control", "as_prior", "is_auto"]
+__all__ = ["EpisodeControl", "EpisodeEvent", "RandomPrior", "as_episode_control", "as_prior", "is_auto", "is_count"]
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,8 @@ class EpisodeEvent:
 DEFAULT_SPAN_TOLERANCE = 0.1
 
 
-def _is_count(value: object) -> bool:
+def is_count(value: object) -> bool:
+    """Whether a value is an integer >= 1 (a numpy integer too; a bool is not a count)."""
     return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1
 
 
@@ -119,7 +120,7 @@ class EpisodeControl:
         adaptive = self.freeze_threshold is None
         checks = {
             "freeze_threshold": adaptive or is_finite_real(self.freeze_threshold),
-            "freeze_window": _is_count(self.freeze_window),
+            "freeze_window": is_count(self.freeze_window),
             # Below the freeze threshold, or the model would freeze and thaw on the same mean.
             "unfreeze_threshold": self.unfreeze_threshold is None
             or (
@@ -132,7 +133,7 @@ class EpisodeControl:
             # Required by the adaptive threshold: without it a model frozen on its first return never thaws.
             "span_tolerance": (self.span_tolerance is None and not adaptive)
             or (is_finite_real(self.span_tolerance) and 0.0 <= self.span_tolerance <= 1.0),
-            "restart_episodes": self.restart_episodes is None or _is_count(self.restart_episodes),
+            "restart_episodes": self.restart_episodes is None or is_count(self.restart_episodes),
             "restart_learns_episode": isinstance(self.restart_learns_episode, (bool, np.bool_)),
             # A lost try ends its model: with more episodes per model the cut would overrule that count.
             "cut_lost_tries": isinstance(self.cut_lost_tries, (bool, np.bool_))
@@ -390,7 +391,7 @@ class RandomPrior:
             and len(set(self.features)) == len(self.features)
         ):
             raise ValueError(f"invalid RandomPrior argument features={features!r}: distinct indices >= 0")
-        if flat_episodes is not None and not _is_count(flat_episodes):
+        if flat_episodes is not None and not is_count(flat_episodes):
             raise ValueError(f"invalid RandomPrior argument flat_episodes={flat_episodes!r}: an integer >= 1 or None")
         self.scale = float(scale)
 

@@ -26,6 +26,7 @@ from sb3_qigmn.episode_control import (
     as_episode_control,
     as_prior,
     is_auto,
+    is_count,
 )
 from sb3_qigmn.igmn import IGMN, is_finite_real
 from sb3_qigmn.policies import IGMNPolicy, state_space
@@ -320,8 +321,7 @@ class QIGMN(StackAlgorithm):
         if limit is None and self.env is not None and self.env.env_is_wrapped(TimeLimit, indices=[0])[0]:
             # Asked first: a SubprocVecEnv worker dies on a get_attr of an attribute its env lacks.
             limit = self.env.get_attr("_max_episode_steps", indices=[0])[0]
-        is_count = isinstance(limit, (int, np.integer)) and not isinstance(limit, bool)
-        return int(limit) if is_count and limit >= 1 else None
+        return int(limit) if is_count(limit) else None
 
     def _reset_tries(self) -> None:
         """Forget the episodes under way (``cut_lost_tries``' bookkeeping): a new buffer, env or reset."""
@@ -580,8 +580,9 @@ class QIGMN(StackAlgorithm):
         if not self._cuts_tries():
             return [float(infos[i]["episode"]["r"]) for i in ended]
         returns = []
+        unjudged = self._unjudged_mid_tries()
         for i in ended:
-            if not (self._mid_try[i] and (infos[i].get("TimeLimit.truncated", False) or self._unjudged_mid_tries())):
+            if not (self._mid_try[i] and (unjudged or infos[i].get("TimeLimit.truncated", False))):
                 returns.append(float(infos[i]["episode"]["r"]) - self._try_start[i])
             # The episode is over: a restart now starts the env's next try at its first step (this step's
             # reward is added, then cleared, when the transition is stored).
