@@ -668,7 +668,8 @@ def _conditional_terms(
     precisions: np.ndarray,
     log_det: np.ndarray,
     n_in: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    marginal: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, np.ndarray, np.ndarray]:
     """Per-component terms of the Gaussian conditional ``p(x[n_in:] | x[:n_in])``, from ``Lam`` alone.
 
     Parameters
@@ -678,12 +679,15 @@ def _conditional_terms(
     log_det : ndarray of shape (K,)
     n_in : int
         The inputs are the first ``n_in`` = I dims, the targets the other T.
+    marginal : bool, default=True
+        Compute ``prec_i``. Only posteriors and distances read it: one component's conditional mean
+        does not, and at I = 500 (Taxi's one-hot states) it was a fifth of a Q-learning step.
 
     Returns
     -------
     mu_i : ndarray of shape (K, I)
     mu_t : ndarray of shape (K, T)
-    prec_i : ndarray of shape (K, I, I)
+    prec_i : ndarray of shape (K, I, I), or None when not ``marginal``
         Input-marginal precision ``Lam_ii - Lam_it Lam_tt^-1 Lam_ti``.
     log_det_i : ndarray of shape (K,)
         ``log|Sigma_ii| = log|C| + log|Lam_tt|``.
@@ -695,7 +699,7 @@ def _conditional_terms(
     lam_ti = precisions[:, n_in:, :n_in]
     cond_cov, lam_tt_log_det = _inv_and_log_det(precisions[:, n_in:, n_in:])
     regression = np.matmul(cond_cov, lam_ti)
-    prec_i = precisions[:, :n_in, :n_in] - np.matmul(np.swapaxes(lam_ti, 1, 2), regression)
+    prec_i = precisions[:, :n_in, :n_in] - np.matmul(np.swapaxes(lam_ti, 1, 2), regression) if marginal else None
     return means[:, :n_in], means[:, n_in:], prec_i, log_det + lam_tt_log_det, regression, cond_cov
 
 
@@ -1286,13 +1290,18 @@ class IGMN:
             nov_keep, df = self._full_novelty_keep, self._full_novelty_df
             post_keep, n_post = self._full_posterior_keep, self._full_posterior_n
         nov_key = None if has_missing else self._full_novelty_key
-        d2_nov = self._distance(x, diff, missing, nov_keep, known, nov_key)[0] if df else None
+        # Distances only where they decide something: none for the novelty test at the component cap
+        # (it cannot create), none for the posterior of a single component (exactly 1).
+        d2_nov = self._distance(x, diff, missing, nov_keep, known, nov_key)[0] if df and self._has_room() else None
         if d2_nov is not None and self._is_novel(d2_nov, df):
             self._create(x, missing if has_missing else None)
             return
-        post_key = None if has_missing else self._full_posterior_key
-        d2_p, log_det_p = self._distance(x, diff, missing, post_keep, known, post_key)
-        post = self._posteriors(d2_p, log_det_p, n_post)
+        if self.n_components_ == 1:
+            post = _ONE
+        else:
+            post_key = None if has_missing else self._full_posterior_key
+            d2_p, log_det_p = self._distance(x, diff, missing, post_keep, known, post_key)
+            post = self._posteriors(d2_p, log_det_p, n_post)
         self._update(diff, post, missing if has_missing else None, lam_diff, d2_obs if lam_diff is not None else None)
         self._prune()
 
@@ -1365,9 +1374,13 @@ class IGMN:
             return int(cached[0])
         return first_missing
 
+    def _has_room(self) -> bool:
+        """Whether the component cap allows one more component."""
+        return self.max_components is None or self.n_components_ < self.max_components
+
     def _is_novel(self, d2: np.ndarray, df: int) -> bool:
         """Algorithm 1's test: no component closer than ``chi2_{df, 1-beta}``, and room to create."""
-        if df == 0 or (self.max_components is not None and self.n_components_ >= self.max_components):
+        if df == 0 or not self._has_room():
             return False
         return bool(_MIN(d2) >= _novelty_threshold(float(self.beta), df))
 
@@ -1642,7 +1655,8 @@ class IGMN:
             if mean is not None:
                 mean, cov = mean[None], None
             else:
-                mean, cov = _conditional(X, self._recall_terms(int(n_in)), self.sp_, return_cov)
+                terms = self._recall_terms(int(n_in), marginal=self.n_components_ > 1)
+                mean, cov = _conditional(X, terms, self.sp_, return_cov)
         if single:
             mean = mean[0]
             cov = cov[0] if cov is not None else None
@@ -1718,17 +1732,19 @@ class IGMN:
         if not np.all(np.isfinite(X)):
             raise ValueError("x_in contains NaN or inf")
 
-    def _recall_terms(self, n_in: int) -> tuple[np.ndarray, ...]:
+    def _recall_terms(self, n_in: int, marginal: bool = True) -> tuple[np.ndarray, ...]:
         """Conditional terms for inputs ``[:n_in]``, cached until the parameters change.
 
         Every update *replaces* the parameter arrays (never writes into them), so
         holding references and comparing identities is an exact staleness test.
-        The fitted attributes are therefore read-only to users.
+        The fitted attributes are therefore read-only to users. ``marginal=False``: the input-marginal
+        precision may be None (one component's recall); cached terms without it are rebuilt when a
+        caller needs it.
         """
         cached = self._recall_cache
-        if self._cache_is_current(cached, n_in):
+        if self._cache_is_current(cached, n_in) and (not marginal or cached[4][2] is not None):
             return cached[4]
-        terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, n_in)
+        terms = _conditional_terms(self.means_, self.precisions_, self.log_det_covariances_, n_in, marginal)
         self._recall_cache = (n_in, self.means_, self.precisions_, self.log_det_covariances_, terms)
         return terms
 

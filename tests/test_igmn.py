@@ -153,6 +153,31 @@ def test_recall_one_component_is_the_exact_gaussian_conditional() -> None:
         assert np.array_equal(fast.recall(X[0]), mean[0])
 
 
+def test_one_component_learns_and_recalls_without_the_input_marginal() -> None:
+    """At the cap of one component, the novelty distance and the posterior decide nothing, so learn skips
+    them and recall builds no input-marginal precision (an I x I matrix: a fifth of a Q-learning step at
+    I = 500). The results are still the exact conditional, on Q-learning's rows (one target observed); a
+    model with room for a second component still runs the novelty test and creates it."""
+    rows, test_s, _ = _half_missing_regression(n=400)
+    sigma = np.r_[np.full(4, 2.0), 10.0, 10.0]
+    fast, naive = IGMN(6, sigma, max_components=1), NaiveIGMN(6, sigma, max_components=1)
+    for row in rows:
+        fast.recall(row[:4])  # the target's bootstrap, as QIGMN recalls before it learns
+        fast.learn(row)
+        naive.learn(row)
+    assert fast._recall_cache is not None and fast._recall_cache[4][2] is None  # no marginal was built
+    C, mu = naive.covariances_[0], naive.means_[0]
+    gain = C[4:, :4] @ np.linalg.inv(C[:4, :4])
+    np.testing.assert_allclose(fast.recall(test_s), mu[4:] + (test_s - mu[:4]) @ gain.T, rtol=1e-8, atol=1e-8)
+    roomy = IGMN(6, sigma, beta=0.1, max_components=2)
+    roomy.learn(rows[0])
+    roomy.recall(rows[1, :4])
+    far = rows[1].copy()
+    far[:4] += 100.0  # far outside the first component: novel
+    roomy.learn(far)
+    assert roomy.n_components_ == 2
+
+
 def _exact_posteriors_and_conditionals(naive: NaiveIGMN, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Posteriors from the input marginal (scipy) and each component's conditional mean of the targets,
     (K,) and (K, T), from the reference's covariances, for inputs ``row`` (the first ``len(row)`` dims)."""
