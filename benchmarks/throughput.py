@@ -17,6 +17,7 @@ run for ``--block`` steps after every ``--block`` steps of it, timed apart.
     python benchmarks/throughput.py --zoo-run       # plus the whole zoo run (150,000 steps)
     python benchmarks/throughput.py --zoo-run --rounds 0   # the whole zoo run alone
     python benchmarks/throughput.py --planner --steps 10000   # only IGMNPlanner on MountainCar-v0
+    python benchmarks/throughput.py --task Taxi-v4 --steps 3000   # only the defaults on another task
 
 Every row is timed right after its own reference run, in rounds, and the median of the per-round ratios
 is printed: the machine's load moves between rows, and a ratio to a reference taken minutes earlier
@@ -93,6 +94,22 @@ def planner_rows(steps: int, seed: int) -> None:
     print(f"{'IGMNPlanner, MountainCar-v0 zoo entry':<52} {rate:9,.0f} steps/s {rate / ref:6.2f}x")
 
 
+def task_rows(env_id: str, steps: int, seed: int, rounds: int) -> None:
+    """QIGMN's constructor defaults on ``env_id`` over their first ``steps``, against the reference on the
+    same task, in rounds (the median of the per-round ratios, as for the CartPole rows)."""
+    ratios, rates, refs = [], [], []
+    for _ in range(max(rounds, 1)):
+        ref = reference(steps, seed, env_id)
+        rate = steps_per_second(lambda: QIGMN(env_id, seed=seed), steps)
+        refs.append(ref)
+        rates.append(rate)
+        ratios.append(rate / ref)
+    print(f"{env_id + ' reference':<52} {np.median(refs):9,.0f} steps/s   1.00x")
+    label = f"QIGMN, constructor defaults, {env_id}"
+    spread = f"[{min(ratios):.2f}-{max(ratios):.2f}]"
+    print(f"{label:<52} {np.median(rates):9,.0f} steps/s {np.median(ratios):6.2f}x  {spread}")
+
+
 def warm_up(seed: int) -> None:
     """A short QIGMN run and IGMN stream first: numba loads its cached kernels on first use (a tenth of a
     second each), which is not a step's cost. Without this the first row that uses a kernel pays for it."""
@@ -140,11 +157,15 @@ def main() -> None:
     parser.add_argument("--zoo-run", action="store_true", help="also the zoo entry's whole n_timesteps")
     parser.add_argument("--block", type=int, default=10_000, help="--zoo-run: steps per interleaved block")
     parser.add_argument("--planner", action="store_true", help="only IGMNPlanner on MountainCar-v0 (its first --steps)")
+    parser.add_argument("--task", help="only the constructor defaults on this env id (its first --steps), in rounds")
     args = parser.parse_args()
     th.set_num_threads(1)
     warm_up(args.seed)
     if args.planner:
         planner_rows(args.steps, args.seed)
+        return
+    if args.task:
+        task_rows(args.task, args.steps, args.seed, args.rounds)
         return
     rows: list[tuple[str, Callable[[], float]]] = [
         ("QIGMN, constructor defaults", lambda: steps_per_second(
