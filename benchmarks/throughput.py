@@ -106,8 +106,9 @@ def task_rows(env_id: str, steps: int, seed: int, rounds: int) -> None:
         ratios.append(rate / ref)
     print(f"{env_id + ' reference':<52} {np.median(refs):9,.0f} steps/s   1.00x")
     label = f"QIGMN, constructor defaults, {env_id}"
-    spread = f"[{min(ratios):.2f}-{max(ratios):.2f}]"
-    print(f"{label:<52} {np.median(rates):9,.0f} steps/s {np.median(ratios):6.2f}x  {spread}")
+    digits = 3 if max(ratios) < 0.1 else 2  # a task far slower than its reference: 0.04x says too little
+    spread = f"[{min(ratios):.{digits}f}-{max(ratios):.{digits}f}]"
+    print(f"{label:<52} {np.median(rates):9,.0f} steps/s {np.median(ratios):6.{digits}f}x  {spread}")
 
 
 def warm_up(seed: int) -> None:
