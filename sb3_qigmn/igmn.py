@@ -1290,18 +1290,11 @@ class IGMN:
             nov_keep, df = self._full_novelty_keep, self._full_novelty_df
             post_keep, n_post = self._full_posterior_keep, self._full_posterior_n
         nov_key = None if has_missing else self._full_novelty_key
-        # Distances only where they decide something: none for the novelty test at the component cap
-        # (it cannot create), none for the posterior of a single component (exactly 1).
-        d2_nov = self._distance(x, diff, missing, nov_keep, known, nov_key)[0] if df and self._has_room() else None
-        if d2_nov is not None and self._is_novel(d2_nov, df):
+        if self._is_novel(x, diff, missing, nov_keep, known, nov_key, df):
             self._create(x, missing if has_missing else None)
             return
-        if self.n_components_ == 1:
-            post = _ONE
-        else:
-            post_key = None if has_missing else self._full_posterior_key
-            d2_p, log_det_p = self._distance(x, diff, missing, post_keep, known, post_key)
-            post = self._posteriors(d2_p, log_det_p, n_post)
+        post_key = None if has_missing else self._full_posterior_key
+        post = self._posteriors(x, diff, missing, post_keep, known, post_key, n_post)
         self._update(diff, post, missing if has_missing else None, lam_diff, d2_obs if lam_diff is not None else None)
         self._prune()
 
@@ -1374,20 +1367,40 @@ class IGMN:
             return int(cached[0])
         return first_missing
 
-    def _has_room(self) -> bool:
-        """Whether the component cap allows one more component."""
-        return self.max_components is None or self.n_components_ < self.max_components
-
-    def _is_novel(self, d2: np.ndarray, df: int) -> bool:
-        """Algorithm 1's test: no component closer than ``chi2_{df, 1-beta}``, and room to create."""
-        if df == 0 or not self._has_room():
+    def _is_novel(
+        self,
+        x: np.ndarray,
+        diff: np.ndarray,
+        missing: np.ndarray,
+        keep: np.ndarray,
+        known: dict,
+        key: bytes | None,
+        df: int,
+    ) -> bool:
+        """Algorithm 1's test over the dims ``keep`` (``df`` of them): room to create, and no component
+        closer than ``chi2_{df, 1-beta}``. The distance is computed only when it can decide: at the
+        component cap it cannot (at one component's cap, with Taxi's 500 one-hot states, it read an
+        input-marginal precision of 500 x 500)."""
+        if df == 0 or (self.max_components is not None and self.n_components_ >= self.max_components):
             return False
+        d2 = self._distance(x, diff, missing, keep, known, key)[0]
         return bool(_MIN(d2) >= _novelty_threshold(float(self.beta), df))
 
-    def _posteriors(self, d2: np.ndarray, log_det: np.ndarray, n_dims: int) -> np.ndarray:
-        """``p(j|x)`` (eq. 3) of shape (K,); exactly 1 for a single component."""
+    def _posteriors(
+        self,
+        x: np.ndarray,
+        diff: np.ndarray,
+        missing: np.ndarray,
+        keep: np.ndarray,
+        known: dict,
+        key: bytes | None,
+        n_dims: int,
+    ) -> np.ndarray:
+        """``p(j|x)`` (eq. 3) of shape (K,) from the marginal over the dims ``keep`` (``n_dims`` of them);
+        exactly 1 for a single component, whose distance is then not computed."""
         if self.n_components_ == 1:
             return _ONE
+        d2, log_det = self._distance(x, diff, missing, keep, known, key)
         return np.exp(_log_posteriors(d2, log_det, n_dims, self.sp_))
 
     def _rates(self, post: np.ndarray, sp: np.ndarray) -> np.ndarray:
