@@ -94,21 +94,49 @@ def planner_rows(steps: int, seed: int) -> None:
     print(f"{'IGMNPlanner, MountainCar-v0 zoo entry':<52} {rate:9,.0f} steps/s {rate / ref:6.2f}x")
 
 
+Rows = list[tuple[str, Callable[[], float]]]
+
+
+def measure_rows(
+    rows: Rows, steps: int, seed: int, rounds: int, env_id: str = "CartPole-v1"
+) -> tuple[list[float], dict[str, list[float]], dict[str, list[float]]]:
+    """Each row's rate and ratio in ``rounds`` rounds, each right after a reference run on ``env_id``.
+
+    Each round measures the reference just before each row, so a row's ratio is taken against the
+    machine as it was a few seconds earlier; the median over rounds damps the shared machine's swings.
+
+    :return: the reference rates, and per row name its rates and its ratios (one per round each)
+    """
+    ratios: dict[str, list[float]] = {name: [] for name, _ in rows}
+    rates: dict[str, list[float]] = {name: [] for name, _ in rows}
+    refs: list[float] = []
+    for _ in range(rounds):
+        for name, measure in rows:
+            ref = reference(steps, seed, env_id)
+            rate = measure()
+            refs.append(ref)
+            rates[name].append(rate)
+            ratios[name].append(rate / ref)
+    return refs, rates, ratios
+
+
+def print_rows(label: str, refs: list[float], rates: dict[str, list[float]], ratios: dict[str, list[float]]) -> None:
+    """The reference's median rate, then each row's median rate and median ratio (range in brackets)."""
+    print(f"{label:<52} {np.median(refs):9,.0f} steps/s   1.00x")
+    for name, r in ratios.items():
+        unit = "calls/s" if "calls" in name else "steps/s"
+        digits = 3 if max(r) < 0.1 else 2  # a row far slower than the reference: 0.04x says too little
+        spread = f"[{min(r):.{digits}f}-{max(r):.{digits}f}]"
+        print(f"{name:<52} {np.median(rates[name]):9,.0f} {unit} {np.median(r):6.{digits}f}x  {spread}")
+
+
 def task_rows(env_id: str, steps: int, seed: int, rounds: int) -> None:
     """QIGMN's constructor defaults on ``env_id`` over their first ``steps``, against the reference on the
-    same task, in rounds (the median of the per-round ratios, as for the CartPole rows)."""
-    ratios, rates, refs = [], [], []
-    for _ in range(max(rounds, 1)):
-        ref = reference(steps, seed, env_id)
-        rate = steps_per_second(lambda: QIGMN(env_id, seed=seed), steps)
-        refs.append(ref)
-        rates.append(rate)
-        ratios.append(rate / ref)
-    print(f"{env_id + ' reference':<52} {np.median(refs):9,.0f} steps/s   1.00x")
-    label = f"QIGMN, constructor defaults, {env_id}"
-    digits = 3 if max(ratios) < 0.1 else 2  # a task far slower than its reference: 0.04x says too little
-    spread = f"[{min(ratios):.{digits}f}-{max(ratios):.{digits}f}]"
-    print(f"{label:<52} {np.median(rates):9,.0f} steps/s {np.median(ratios):6.{digits}f}x  {spread}")
+    same task, in rounds (as the CartPole rows)."""
+    rows: Rows = [
+        (f"QIGMN, constructor defaults, {env_id}", lambda: steps_per_second(lambda: QIGMN(env_id, seed=seed), steps))
+    ]
+    print_rows(f"{env_id} reference", *measure_rows(rows, steps, seed, max(rounds, 1), env_id))
 
 
 def warm_up(seed: int) -> None:
@@ -168,7 +196,7 @@ def main() -> None:
     if args.task:
         task_rows(args.task, args.steps, args.seed, args.rounds)
         return
-    rows: list[tuple[str, Callable[[], float]]] = [
+    rows: Rows = [
         ("QIGMN, constructor defaults", lambda: steps_per_second(
             lambda: QIGMN("CartPole-v1", seed=args.seed), args.steps)),
         ("QIGMN, CartPole-v1 zoo entry", lambda: steps_per_second(
@@ -183,25 +211,11 @@ def main() -> None:
         ("PPO, library defaults", lambda: steps_per_second(
             lambda: PPO("MlpPolicy", "CartPole-v1", seed=args.seed, device="cpu"), args.steps)),
     ]  # fmt: skip
-    # Each round measures the reference just before each row, so a row's ratio is taken against the
-    # machine as it was a few seconds earlier; the median over rounds damps the shared machine's swings.
-    ratios: dict[str, list[float]] = {name: [] for name, _ in rows}
-    rates: dict[str, list[float]] = {name: [] for name, _ in rows}
-    refs: list[float] = []
-    for _ in range(args.rounds):
-        for name, measure in rows:
-            ref = reference(args.steps, args.seed)
-            rate = measure()
-            refs.append(ref)
-            rates[name].append(rate)
-            ratios[name].append(rate / ref)
     if args.rounds > 0:  # --rounds 0 --zoo-run: the whole zoo run alone
-        print(f"# {args.rounds} rounds; rates are medians, ratios the median of the per-round ratios (range in brackets)")
-        print(f"{'SB3 off-policy loop, random actions (reference)':<52} {np.median(refs):9,.0f} steps/s   1.00x")
-        for name, _ in rows:
-            unit = "calls/s" if "calls" in name else "steps/s"
-            r = ratios[name]
-            print(f"{name:<52} {np.median(rates[name]):9,.0f} {unit} {np.median(r):6.2f}x  [{min(r):.2f}-{max(r):.2f}]")
+        measured = measure_rows(rows, args.steps, args.seed, args.rounds)
+        header = f"# {args.rounds} rounds; rates are medians, ratios the median of the per-round ratios"
+        print(header, "(range in brackets)")
+        print_rows("SB3 off-policy loop, random actions (reference)", *measured)
     if args.zoo_run:
         budget = int(yaml.safe_load(DEFAULT_CONFIG.read_text())["CartPole-v1"]["n_timesteps"])
         zoo, ref_long = whole_zoo_run(budget, args.seed, args.block)
