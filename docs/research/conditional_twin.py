@@ -31,9 +31,8 @@ class ConditionalTwinQIGMN(QIGMN):
         super()._setup_model()
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
-        self._good_try = False
         super()._update_info_buffer(infos, dones)
-        self._good_try = False  # consumed by a restart at this step, or stale
+        self._good_try = False  # consumed by a restart at this step, or stale: never carried to a later cut
 
     def _try_returns(self, infos: list[dict[str, Any]], ended: list[int]) -> list[float]:
         returns = super()._try_returns(infos, ended)
