@@ -330,6 +330,9 @@ class QIGMN(StackAlgorithm):
         self._try_steps = np.zeros(self.n_envs, dtype=np.int64)  # the steps of it played by the present model
         self._try_start = np.zeros(self.n_envs)  # the part of it earned before the present model began
         self._mid_try = np.zeros(self.n_envs, dtype=bool)  # whether the present model began mid-episode there
+        # Whether it began there mid-episode on a task that pays rewards > 0 (several envs): not judged.
+        self._mixed_try = np.zeros(self.n_envs, dtype=bool)
+        self._ending = np.zeros(self.n_envs, dtype=bool)  # the envs whose episodes end at this step
 
     def _cuts_tries(self) -> bool:
         return isinstance(self.episode_control, EpisodeControl) and self.episode_control.cut_lost_tries
@@ -543,7 +546,9 @@ class QIGMN(StackAlgorithm):
             return
         self._observe_return_ceiling(infos, ended)
         # Read before _try_returns clears it: whether the tries that ended began mid-episode.
-        whole_try = not (self._cuts_tries() and bool(self._mid_try[ended].any()))
+        whole_try = not (self._cuts_tries() and bool((self._mid_try | self._mixed_try)[ended].any()))
+        self._ending[:] = False
+        self._ending[ended] = True  # read by a restart below: the other envs' episodes are under way
         for event in self.episode_control.end_episodes(self._try_returns(infos, ended)):
             if event.kind == "frozen" and self.prior is not None:
                 self.prior.kept(whole_try)  # before a restart event replaces the kept model
@@ -575,19 +580,21 @@ class QIGMN(StackAlgorithm):
 
         Without ``cut_lost_tries`` a try is the episode (Monitor's return). With it, a try that began
         mid-episode counts only its own part, and one that the time limit cut short is left out (its
-        model plays the next episode whole: a short try would pass a cost threshold unearned).
+        model plays the next episode whole: a short try would pass a cost threshold unearned). On a task
+        that pays rewards > 0 a try that began mid-episode is left out too (see :meth:`_restart`).
         """
         if not self._cuts_tries():
             return [float(infos[i]["episode"]["r"]) for i in ended]
         returns = []
         unjudged = self._unjudged_mid_tries()
         for i in ended:
-            if not (self._mid_try[i] and (unjudged or infos[i].get("TimeLimit.truncated", False))):
+            cut_short = self._mid_try[i] and (unjudged or infos[i].get("TimeLimit.truncated", False))
+            if not (cut_short or self._mixed_try[i]):
                 returns.append(float(infos[i]["episode"]["r"]) - self._try_start[i])
             # The episode is over: a restart now starts the env's next try at its first step (this step's
             # reward is added, then cleared, when the transition is stored).
             self._episode_return[i], self._episode_steps[i], self._try_steps[i] = 0.0, 0, 0
-            self._try_start[i], self._mid_try[i] = 0.0, False
+            self._try_start[i], self._mid_try[i], self._mixed_try[i] = 0.0, False, False
         return returns
 
     def _unjudged_mid_tries(self) -> bool:
@@ -614,13 +621,27 @@ class QIGMN(StackAlgorithm):
             print(f"QIGMN: {event.kind} at step {self.num_timesteps} ({event.reason})")
 
     def _restart(self) -> None:
-        """A new estimator, and a new draw of the prior (a new random linear policy)."""
+        """A new estimator, and a new draw of the prior (a new random linear policy).
+
+        With ``cut_lost_tries`` on a task that pays rewards > 0, a restart comes at the end of an episode,
+        and with several envs the new model takes over the others' episodes under way. Those tries are
+        neither judged nor learned: their returns and steps are mostly the models' before it, so judged
+        whole they kept a model for another's long episode and left it for another's fall, and learned they
+        moved the new model off its prior before it had played one episode of its own. The model is judged
+        on the first episode it plays whole, in any env. One env: no episode is under way at a restart, so
+        nothing changes. Measured (docs/research/tuning.md, "Several envs"): CartPole-v1, 8 envs, a
+        first-100 mean of 118 before and 225 after (one env: 449).
+        """
         assert self.episode_control is not None
         self._new_model()
         if self._cuts_tries() and self._max_reward <= 0.0:  # its tries begin now in the episodes under way
             self._try_start[:] = self._episode_return
             self._mid_try[:] = self._episode_steps > 0
             self._try_steps[:] = 0
+        elif self._cuts_tries():
+            under_way = ~self._ending
+            self._mixed_try[under_way] = True
+            self._stale_stacks[under_way] = True  # dropped when popped (as with restart_learns_episode=False)
         if not self.episode_control.restart_learns_episode:
             # Every env's stack: the ending env's last step is stored after this call, into it.
             self._stale_stacks[:] = True

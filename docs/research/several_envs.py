@@ -1,0 +1,90 @@
+"""Probe (research record): QIGMN's constructor defaults on a VecEnv of several envs, 300 episodes.
+
+Prints one JSON line per seed: the episode (0-based) at which the mean of 100 consecutive training
+returns first reached the task's threshold (None: never), the first-100 and last-100 means of the
+training returns in the order their episodes ended, across envs, and the restarts. Results in
+tuning.md, "Several envs".
+
+    python docs/research/several_envs.py --env CartPole-v1 --n-envs 8 --seeds 2704-2715
+    python docs/research/several_envs.py --env sb3_qigmn_tune/CartPoleHeavyPole-v1 --n-envs 4 --seeds 2716-2727
+
+Run it with ``PYTHONPATH=<worktree>`` to measure another version of the package.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.env_util import make_vec_env
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+
+class EndedReturns(BaseCallback):
+    """The training returns in the order their episodes ended; stops after ``n`` episodes."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__()
+        self.n, self.returns = n, []
+
+    def _on_step(self) -> bool:
+        self.returns += [float(i["episode"]["r"]) for i in self.locals["infos"] if "episode" in i]
+        return len(self.returns) < self.n
+
+
+def run(env_id: str, n_envs: int, seed: int, episodes: int = 300) -> dict[str, Any]:
+    from generality import register_tasks  # the tuning variants, in this worker
+
+    from sb3_qigmn import QIGMN
+
+    register_tasks()
+    # The solve criterion of the suite: the base task's threshold (CartPole variants without one: 475).
+    threshold = gym.spec(env_id).reward_threshold or (475.0 if "CartPole" in env_id else 200.0)
+    model = QIGMN(make_vec_env(env_id, n_envs=n_envs, seed=seed), seed=seed)
+    recorder = EndedReturns(episodes)
+    model.learn(10**7, callback=recorder)
+    r = np.array(recorder.returns[:episodes])
+    windows = np.convolve(r, np.ones(100) / 100, "valid")
+    solved = next((i for i, m in enumerate(windows) if m >= threshold), None)
+    return {
+        "env": env_id,
+        "n_envs": n_envs,
+        "seed": seed,
+        "solved": solved,
+        "first100": float(r[:100].mean()),
+        "last100": float(r[-100:].mean()),
+        "restarts": model.episode_control.n_restarts,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("--n-envs", type=int, default=4)
+    parser.add_argument("--seeds", default="2704-2715", help="first-last")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    first, last = (int(s) for s in args.seeds.split("-"))
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run, *zip(*[(args.env, args.n_envs, s) for s in range(first, last + 1)])))
+    for row in rows:
+        print(json.dumps(row))
+    solved = [row["solved"] for row in rows]
+    median = np.median([300 if s is None else s for s in solved])  # an unsolved seed counts as 300
+    first, last = np.mean([r["first100"] for r in rows]), np.mean([r["last100"] for r in rows])
+    print(
+        f"# solved {sum(s is not None for s in solved)}/{len(rows)}, median episodes before solve {median}, "
+        f"first-100 {first:.1f}, last-100 {last:.1f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
