@@ -289,6 +289,7 @@ class QIGMN(StackAlgorithm):
             self._new_model()
             self._model_drawn = True
         self._stale_stacks = np.zeros(self.n_envs, dtype=bool)  # a new (or loaded) buffer holds no stacks
+        self._n_dropped = 0  # transitions of stale stacks, never learned (_n_updates counts the learned ones)
         self._reset_tries()
         # A tuple here rather than in __init__: load() skips __init__ and hands back SB3's JSON lists.
         if self.q_clip is not None and not is_auto(self.q_clip):
@@ -732,8 +733,9 @@ class QIGMN(StackAlgorithm):
         a reward propagates back through the whole episode in one pass. ``train/td_error`` is
         ``|target - Q(s, a)|`` with ``Q(s, a)`` from the model before the pass.
         """
-        if self._stale_stacks[env_idx]:  # the old model's steps (restart_learns_episode=False)
+        if self._stale_stacks[env_idx]:  # the old model's steps (restart_learns_episode=False, or under way)
             self._stale_stacks[env_idx] = False
+            self._n_dropped += len(stack.rewards)
             return
         if self.frozen_:
             return

@@ -170,15 +170,17 @@ def test_learn_with_truncation(n_envs: int) -> None:
     model.learn(600)
     assert model.num_timesteps >= 600
     assert model._n_updates > 0 and model.igmn.n_components_ >= 1
-    # every stored transition is learned exactly once: at most one partial stack per env is pending
-    assert model._n_updates + model.replay_buffer.size() == model.num_timesteps
+    # every stored transition is learned exactly once, or dropped with a stack under way at a restart (with
+    # several envs); at most one partial stack per env is pending
+    assert model._n_updates + model._n_dropped + model.replay_buffer.size() == model.num_timesteps
+    assert (model._n_dropped > 0) == (n_envs > 1)
 
 
 def test_subproc_vec_env() -> None:
     env = make_vec_env("CartPole-v1", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
     try:
         model = QIGMN(env=env, seed=0).learn(400)
-        assert model._n_updates + model.replay_buffer.size() == model.num_timesteps
+        assert model._n_updates + model._n_dropped + model.replay_buffer.size() == model.num_timesteps
     finally:
         env.close()
 

@@ -709,9 +709,11 @@ def test_vec_env_with_several_envs(name: str) -> None:
     assert model.n_envs == model.replay_buffer.n_envs == 3
     model.learn(150)
     assert model.num_timesteps == 150
-    # a stack of depth 1: every transition of every env is learned at the step that collects it
-    assert model._n_updates == model.num_timesteps and model.replay_buffer.size() == 0
-    assert model.logger.name_to_value["train/n_updates"] == 150
+    # a stack of depth 1: every transition of every env is learned at the step that collects it, unless it
+    # is under way at a restart (QIGMN._restart: another model's episode); nothing stays pending
+    dropped = getattr(model, "_n_dropped", 0)  # the planner learns every transition
+    assert model._n_updates + dropped == model.num_timesteps and model.replay_buffer.size() == 0
+    assert model.logger.name_to_value["train/n_updates"] == model._n_updates
     assert model.predict(env.reset(), deterministic=True)[0].shape == (3,)
     assert len(model.ep_info_buffer) >= 3  # the time limit ended episodes in every env
 
