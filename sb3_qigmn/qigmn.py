@@ -334,6 +334,7 @@ class QIGMN(StackAlgorithm):
         # Whether it began there mid-episode on a task that pays rewards > 0 (several envs): not judged.
         self._mixed_try = np.zeros(self.n_envs, dtype=bool)
         self._ending = np.zeros(self.n_envs, dtype=bool)  # the envs whose episodes end at this step
+        self._cut_env: int | None = None  # the env whose try is being cut (its stack is learned)
 
     def _cuts_tries(self) -> bool:
         return isinstance(self.episode_control, EpisodeControl) and self.episode_control.cut_lost_tries
@@ -631,7 +632,10 @@ class QIGMN(StackAlgorithm):
         moved the new model off its prior before it had played one episode of its own. The model is judged
         on the first episode it plays whole, in any env. One env: no episode is under way at a restart, so
         nothing changes. Measured (docs/research/tuning.md, "Several envs"): CartPole-v1, 8 envs, a
-        first-100 mean of 118 before and 225 after (one env: 449).
+        first-100 mean of 118 before and 225 after (one env: 449). On a task that pays costs each try is
+        judged on its own part as before, and the other envs' stacks under way are not learned either (the
+        cut try's own stack is, as with one env): Acrobot-v1 with 4 envs, 8/12 seeds solved against 7/12
+        and a first-100 mean of -161.5 against -178.4; its last-100 mean fell from -100.7 to -115.1.
         """
         assert self.episode_control is not None
         self._new_model()
@@ -639,6 +643,10 @@ class QIGMN(StackAlgorithm):
             self._try_start[:] = self._episode_return
             self._mid_try[:] = self._episode_steps > 0
             self._try_steps[:] = 0
+            others = self._mid_try.copy()
+            if self._cut_env is not None:
+                others[self._cut_env] = False  # the cut try's own stack is learned, as with one env
+            self._stale_stacks[others] = True
         elif self._cuts_tries():
             under_way = ~self._ending
             self._mixed_try[under_way] = True
@@ -698,13 +706,17 @@ class QIGMN(StackAlgorithm):
         control = self.episode_control
         assert isinstance(control, EpisodeControl)
         if self._time_limit is None and (steps := int(self._try_steps.max())) >= self.buffer_size:
+            self._cut_env = int(np.argmax(self._try_steps))
             self._on_event(control.cut_endless_try(self._worst_try_return(), steps))
+            self._cut_env = None
             if self.prior is not None:  # it says as little as a flat episode: it counts toward the map's flip
                 self.prior.episodes_ended(1, control.has_span)
         elif not control.frozen:
             event = control.cut_try(self._worst_try_return(), self._max_reward)
             if event is not None:
+                self._cut_env = int(np.argmin(self._episode_return - self._try_start))
                 self._on_event(event)
+                self._cut_env = None
 
     def _worst_try_return(self) -> float:
         """The lowest return so far of the present model's tries under way (one per env)."""

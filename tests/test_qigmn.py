@@ -579,6 +579,17 @@ def test_a_try_is_judged_on_its_own_return() -> None:
     assert not whole.frozen_ and whole.episode_control.n_restarts == 1
 
 
+def test_a_cut_drops_the_other_envs_stacks_under_way() -> None:
+    """Two envs in step, both cut at step 6: the new model learns the cut try's stack (env 0, the first
+    worst), not env 1's, which holds the old model's steps of another episode; one env keeps its stack."""
+    two = QIGMN(env=_cost_task(n_envs=2), seed=0)
+    two.learn(2 * 6)
+    assert two.episode_control.n_restarts == 1 and two._stale_stacks.tolist() == [False, True]
+    one = QIGMN(env=_cost_task(), seed=0)
+    one.learn(6)
+    assert one.episode_control.n_restarts == 1 and one._stale_stacks.tolist() == [False]
+
+
 def test_every_env_starts_a_new_try_at_a_cut() -> None:
     """Two envs in step: the cut at step 6 starts the new model's tries in both, so the next cut is at 12."""
     model = QIGMN(env=_cost_task(n_envs=2), seed=0)
