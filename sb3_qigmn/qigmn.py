@@ -333,8 +333,9 @@ class QIGMN(StackAlgorithm):
         self._mid_try = np.zeros(self.n_envs, dtype=bool)  # whether the present model began mid-episode there
         # Whether it began there mid-episode on a task that pays rewards > 0 (several envs): not judged.
         self._mixed_try = np.zeros(self.n_envs, dtype=bool)
-        self._ending = np.zeros(self.n_envs, dtype=bool)  # the envs whose episodes end at this step
-        self._cut_env: int | None = None  # the env whose try is being cut (its stack is learned)
+        # The envs whose try ends (or is cut) at this step, set before their events: a restart there leaves
+        # their stacks to the new model; the other envs' tries are under way.
+        self._ending = np.zeros(self.n_envs, dtype=bool)
 
     def _cuts_tries(self) -> bool:
         return isinstance(self.episode_control, EpisodeControl) and self.episode_control.cut_lost_tries
@@ -549,8 +550,7 @@ class QIGMN(StackAlgorithm):
         self._observe_return_ceiling(infos, ended)
         # Read before _try_returns clears it: whether the tries that ended began mid-episode.
         whole_try = not (self._cuts_tries() and bool((self._mid_try | self._mixed_try)[ended].any()))
-        self._ending[:] = False
-        self._ending[ended] = True  # read by a restart below: the other envs' episodes are under way
+        self._set_ending(ended)
         for event in self.episode_control.end_episodes(self._try_returns(infos, ended)):
             if event.kind == "frozen" and self.prior is not None:
                 self.prior.kept(whole_try)  # before a restart event replaces the kept model
@@ -643,10 +643,8 @@ class QIGMN(StackAlgorithm):
             self._try_start[:] = self._episode_return
             self._mid_try[:] = self._episode_steps > 0
             self._try_steps[:] = 0
-            others = self._mid_try.copy()
-            if self._cut_env is not None:
-                others[self._cut_env] = False  # the cut try's own stack is learned, as with one env
-            self._stale_stacks[others] = True
+            # The cut try's own stack is learned, as with one env (an ended try is not mid-episode).
+            self._stale_stacks[self._mid_try & ~self._ending] = True
         elif self._cuts_tries():
             under_way = ~self._ending
             self._mixed_try[under_way] = True
@@ -706,17 +704,20 @@ class QIGMN(StackAlgorithm):
         control = self.episode_control
         assert isinstance(control, EpisodeControl)
         if self._time_limit is None and (steps := int(self._try_steps.max())) >= self.buffer_size:
-            self._cut_env = int(np.argmax(self._try_steps))
+            self._set_ending([int(np.argmax(self._try_steps))])
             self._on_event(control.cut_endless_try(self._worst_try_return(), steps))
-            self._cut_env = None
             if self.prior is not None:  # it says as little as a flat episode: it counts toward the map's flip
                 self.prior.episodes_ended(1, control.has_span)
         elif not control.frozen:
             event = control.cut_try(self._worst_try_return(), self._max_reward)
             if event is not None:
-                self._cut_env = int(np.argmin(self._episode_return - self._try_start))
+                self._set_ending([int(np.argmin(self._episode_return - self._try_start))])
                 self._on_event(event)
-                self._cut_env = None
+
+    def _set_ending(self, envs: list[int]) -> None:
+        """Mark ``envs`` as the ones whose tries end at this step (read by :meth:`_restart`)."""
+        self._ending[:] = False
+        self._ending[envs] = True
 
     def _worst_try_return(self) -> float:
         """The lowest return so far of the present model's tries under way (one per env)."""

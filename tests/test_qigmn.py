@@ -599,27 +599,7 @@ def test_every_env_starts_a_new_try_at_a_cut() -> None:
     assert model.episode_control.n_restarts == 2
 
 
-class PayingEnv(gym.Env):
-    """Pays +1 a step and terminates after ``length`` steps; obs always [1]."""
-
-    metadata: dict[str, Any] = {"render_modes": []}
-
-    def __init__(self, length: int) -> None:
-        self.observation_space = spaces.Box(0.0, 2.0, (1,), np.float32)
-        self.action_space = spaces.Discrete(2)
-        self.length, self.t = length, 0
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
-        self.t = 0
-        return np.ones(1, np.float32), {}
-
-    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
-        self.t += 1
-        return np.ones(1, np.float32), 1.0, self.t == self.length, False, {}
-
-
-# The defaults' rules at a threshold no episode of PayingEnv reaches: every judged try is a restart.
+# The defaults' rules at a threshold no episode of ChainEnv(5) reaches (15): every judged try is a restart.
 UNREACHED: dict[str, Any] = {
     "freeze_threshold": 100.0,
     "freeze_window": 1,
@@ -631,11 +611,12 @@ UNREACHED: dict[str, Any] = {
 
 @pytest.mark.parametrize("cut_lost_tries", [True, False])
 def test_a_try_taken_over_mid_episode_on_a_paying_task_is_not_judged(cut_lost_tries: bool) -> None:
-    """Two envs whose episodes last 3 and 5 steps, rewards > 0. The restart at step 3 (env 0's end) takes
-    over env 1's episode under way: that try (ending at step 5) is neither judged nor learned, and so is
-    env 1's next episode (taken over at step 6), so only env 0's whole episodes restart: at 3, 6 and 9 in 10
-    steps. Judged whole (without cut_lost_tries, as before), env 1's ends at 5 and 10 restart too."""
-    env = DummyVecEnv([lambda: Monitor(PayingEnv(3)), lambda: Monitor(PayingEnv(5))])
+    """Two envs whose episodes last 3 and 5 steps whatever the actions, rewards > 0. The restart at step 3
+    (env 0's end) takes over env 1's episode under way: that try (ending at step 5) is neither judged nor
+    learned, and so is env 1's next episode (taken over at step 6), so only env 0's whole episodes restart:
+    at 3, 6 and 9 in 10 steps. Judged whole (without cut_lost_tries, as before), env 1's ends at 5 and 10
+    restart too."""
+    env = DummyVecEnv([lambda: Monitor(ChainEnv(length=3)), lambda: Monitor(ChainEnv(length=5))])
     model = QIGMN(env=env, seed=0, episode_control={**UNREACHED, "cut_lost_tries": cut_lost_tries})
     model.learn(2 * 3)
     if cut_lost_tries:
