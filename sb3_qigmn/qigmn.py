@@ -635,7 +635,9 @@ class QIGMN(StackAlgorithm):
         first-100 mean of 118 before and 225 after (one env: 449). On a task that pays costs each try is
         judged on its own part as before, and the other envs' stacks under way are not learned either (the
         cut try's own stack is, as with one env): Acrobot-v1 with 4 envs, 8/12 seeds solved against 7/12
-        and a first-100 mean of -161.5 against -178.4; its last-100 mean fell from -100.7 to -115.1.
+        and a first-100 mean of -161.5 against -178.4; its last-100 mean fell from -100.7 to -115.1, on two
+        seeds of twelve whose search after a thaw ran on (a paired -14.3, standard error 12.3: no measured
+        effect; tuning.md, "Several envs on a task that pays costs").
         """
         assert self.episode_control is not None
         self._new_model()

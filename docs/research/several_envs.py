@@ -7,8 +7,11 @@ tuning.md, "Several envs".
 
     python docs/research/several_envs.py --env CartPole-v1 --n-envs 8 --seeds 2704-2715
     python docs/research/several_envs.py --env sb3_qigmn_tune/CartPoleHeavyPole-v1 --n-envs 4 --seeds 2716-2727
+    python docs/research/several_envs.py --model-class kept_tries.KeptTriesQIGMN --env Acrobot-v1 --n-envs 4 \
+        --seeds 2740-2751
 
-Run it with ``PYTHONPATH=<worktree>`` to measure another version of the package.
+Run it with ``PYTHONPATH=<worktree>`` to measure another version of the package, and with
+``--model-class module.Class`` to measure a research variant from docs/research.
 """
 
 from __future__ import annotations
@@ -40,12 +43,17 @@ class EndedReturns(BaseCallback):
         return len(self.returns) < self.n
 
 
-def run(env_id: str, n_envs: int, seed: int, episodes: int = 300) -> dict[str, Any]:
+def run(env_id: str, n_envs: int, seed: int, episodes: int = 300, model_class: str = "") -> dict[str, Any]:
+    import importlib
+
     from generality import register_tasks  # the tuning variants, in this worker
 
     from sb3_qigmn import QIGMN
 
     register_tasks()
+    if model_class:  # a research variant, "module.Class" importable from docs/research
+        module, name = model_class.rsplit(".", 1)
+        QIGMN = getattr(importlib.import_module(module), name)  # noqa: N806
     # The solve criterion of the suite: the base task's threshold (CartPole variants without one: 475).
     threshold = gym.spec(env_id).reward_threshold or (475.0 if "CartPole" in env_id else 200.0)
     model = QIGMN(make_vec_env(env_id, n_envs=n_envs, seed=seed), seed=seed)
@@ -71,10 +79,12 @@ def main() -> None:
     parser.add_argument("--n-envs", type=int, default=4)
     parser.add_argument("--seeds", default="2704-2715", help="first-last")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--model-class", default="", help="module.Class of a research variant (docs/research)")
     args = parser.parse_args()
     first, last = (int(s) for s in args.seeds.split("-"))
     with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run, *zip(*[(args.env, args.n_envs, s) for s in range(first, last + 1)])))
+        jobs = [(args.env, args.n_envs, s, 300, args.model_class) for s in range(first, last + 1)]
+        rows = list(pool.map(run, *zip(*jobs)))
     for row in rows:
         print(json.dumps(row))
     solved = [row["solved"] for row in rows]
