@@ -1,0 +1,111 @@
+"""Research prototype (tuning.md, "Several envs: one model per env"): on a task that pays rewards > 0
+with several envs, each env plays its own model, so the search tries ``n_envs`` models at once.
+
+The defaults search one model at a time: with several envs a restart at one env's episode end hands
+the new model every env, and the other envs' episodes under way are spent (neither judged nor learned),
+so CartPole-v1 with 4 envs needs about five times the episodes of one env to find a model that holds.
+Here each env has a slot: a model (estimator and prior draw) that plays that env's episodes whole. An
+episode that ends unfrozen is judged as the defaults judge it; missed, only that env's slot gets a new
+model, which learns the ended episode as the defaults' new model does. A slot's model that is kept
+(frozen) is taken by every slot; the other envs' episodes under way are then neither judged nor learned
+(as the defaults' rule for episodes under way at a restart). When the kept model is left, every slot gets
+a new model, and the other envs' episodes under way are again neither judged nor learned (without this a
+model just left was kept again by a whole episode that began while it was frozen). One env, or a task that
+pays costs: the defaults' code runs.
+
+Prototype only: ``predict`` outside training acts with the model attached last, and ``save`` keeps that
+one (the kept model once frozen, since every slot holds it then).
+
+    python docs/research/several_envs.py --model-class population.PopulationQIGMN --env CartPole-v1 \\
+        --n-envs 4 --seeds 2704-2715
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.noise import ActionNoise
+
+from sb3_qigmn import QIGMN
+from sb3_qigmn.buffers import StackContents
+
+Slot = tuple[Any, "np.ndarray | None", "np.ndarray | None"]  # (estimator, prior weights, prior centre)
+
+
+class PopulationQIGMN(QIGMN):
+    """QIGMN with one model per env on tasks that pay rewards > 0 (a prototype)."""
+
+    _slots: list[Slot] | None = None
+
+    def _in_population(self) -> bool:
+        return self.n_envs > 1 and self._cuts_tries() and self._max_reward > 0.0
+
+    def _attached(self) -> Slot:
+        return (self.policy.igmn, self.policy.prior_weights, self.policy.prior_centre)
+
+    def _use(self, i: int) -> None:
+        assert self._slots is not None
+        self.policy.igmn, self.policy.prior_weights, self.policy.prior_centre = self._slots[i]
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self._slots is None:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        states = self.policy.obs_to_states(self._last_obs)
+        q = np.empty((len(states), self.policy.n_actions))
+        for i in range(len(states)):
+            self._use(i)
+            q[i] = self.policy._q_values(states[i : i + 1])[0]
+        actions = self._explore(self._greedy_actions(q))
+        return actions, actions
+
+    def _learn_stack(self, env_idx: int, stack: StackContents) -> None:
+        if self._slots is not None:
+            self._use(env_idx)  # the env's own model learns its episode (in place)
+        super()._learn_stack(env_idx, stack)
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        if not self._in_population() or self.episode_control is None:
+            super()._update_info_buffer(infos, dones)
+            return
+        super(QIGMN, self)._update_info_buffer(infos, dones)  # SB3's episode-info buffer only
+        if self._slots is None:
+            self._slots = [self._attached()] * self.n_envs
+        for i, info in enumerate(infos):
+            if info.get("episode") is not None:
+                self._end_episode(infos, i)
+
+    def _end_episode(self, infos: list[dict[str, Any]], i: int) -> None:
+        """Judge env ``i``'s ended episode and act on it for that env's slot (or every slot, if kept)."""
+        assert self._slots is not None and self.episode_control is not None
+        self._observe_return_ceiling(infos, [i])
+        whole_try = not bool(self._mixed_try[i])
+        self._set_ending([i])
+        for event in self.episode_control.end_episodes(self._try_returns(infos, [i])):
+            if event.kind == "frozen":
+                if self.prior is not None:
+                    self.prior.kept(whole_try)
+                self.exploration_rate = 0.0
+                others = np.arange(self.n_envs) != i
+                self._slots = [self._slots[i]] * self.n_envs
+                self._mixed_try[others] = True  # episodes under way by other models: not judged
+                self._stale_stacks[others] = True  # nor learned
+            elif event.kind == "unfrozen":
+                # The kept model was left: the other slots hold it too, and their episodes under way
+                # would judge it again (and keep it on a whole try that began while it was frozen).
+                # Each gets a new model there, as the defaults' restart hands every env a new model;
+                # those tries are mixed, so neither judged nor learned.
+                for j in np.flatnonzero(np.arange(self.n_envs) != i):
+                    self._new_model()
+                    self._slots[j] = self._attached()
+                    self._mixed_try[j] = True
+                    self._stale_stacks[j] = True
+            elif event.kind == "restart":
+                self._new_model()
+                self._slots[i] = self._attached()
+            if self.verbose >= 2:
+                print(f"QIGMN: {event.kind} at step {self.num_timesteps}, env {i} ({event.reason})")
+        if self.prior is not None:
+            self.prior.episodes_ended(1, self.episode_control.has_span)
