@@ -109,3 +109,69 @@ class PopulationQIGMN(QIGMN):
                 print(f"QIGMN: {event.kind} at step {self.num_timesteps}, env {i} ({event.reason})")
         if self.prior is not None:
             self.prior.episodes_ended(1, self.episode_control.has_span)
+
+
+class LeaderQIGMN(PopulationQIGMN):
+    """One model per env, until one env's model has earned more in its try so far than any try that
+    missed the threshold: then every env plays that model (the leader) until its try ends. Kept, it stays
+    every env's model; missed, every env gets a new model again. Why: with one model per env, the others'
+    short failed episodes pile up while a promising model plays its long one (tuning.md, "Several envs:
+    one model per env"); here the others play the promising model meanwhile, as the defaults do.
+    Rejected (4 envs, seeds 2704-2715: first-100 286.0 against the defaults' 332.0).
+
+        python docs/research/several_envs.py --model-class population.LeaderQIGMN --env CartPole-v1 \\
+            --n-envs 4 --seeds 2704-2715
+    """
+
+    _leader: int | None = None
+    _best_missed = -np.inf  # the best return of the tries judged and missed so far
+    _own_return: np.ndarray | None = None  # each env's return so far under its present model
+
+    def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:  # type: ignore[no-untyped-def]
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if self._slots is None:
+            return
+        if self._own_return is None:
+            self._own_return = np.zeros(self.n_envs)
+        self._own_return += np.asarray(reward, dtype=float).reshape(-1)
+        self._own_return[np.asarray(dones, dtype=bool).reshape(-1)] = 0.0
+
+    def _on_step(self) -> None:
+        if (
+            self._slots is not None
+            and self._own_return is not None
+            and self._leader is None
+            and not self.frozen_
+            and np.isfinite(self._best_missed)
+        ):
+            cand = int(np.argmax(self._own_return))
+            if self._own_return[cand] > self._best_missed:
+                self._leader = cand
+                for j in np.flatnonzero(np.arange(self.n_envs) != cand):
+                    self._slots[j] = self._slots[cand]
+                    self._mixed_try[j] = True
+                    self._stale_stacks[j] = True
+                    self._own_return[j] = 0.0
+        super()._on_step()
+
+    def _end_episode(self, infos: list[dict[str, Any]], i: int) -> None:
+        assert self._slots is not None and self.episode_control is not None
+        judged = not bool(self._mixed_try[i])
+        ret = float(infos[i]["episode"]["r"])
+        restarts = self.episode_control.n_restarts
+        super()._end_episode(infos, i)
+        missed = self.episode_control.n_restarts > restarts
+        if judged and missed:
+            self._best_missed = max(self._best_missed, ret)
+        if self._own_return is not None and missed:
+            self._own_return[i] = 0.0
+        if i == self._leader:
+            self._leader = None
+            if missed:  # the others play the leader: each gets a new model, as at the defaults' restart
+                for j in np.flatnonzero(np.arange(self.n_envs) != i):
+                    self._new_model()
+                    self._slots[j] = self._attached()
+                    self._mixed_try[j] = True
+                    self._stale_stacks[j] = True
+                    if self._own_return is not None:
+                        self._own_return[j] = 0.0
