@@ -175,3 +175,98 @@ class LeaderQIGMN(PopulationQIGMN):
                     self._stale_stacks[j] = True
                     if self._own_return is not None:
                         self._own_return[j] = 0.0
+
+
+class CostPopulationQIGMN(PopulationQIGMN):
+    """One model per env on a task that pays costs too (with a published threshold and a time limit).
+
+    Each env's model is cut on its own try (its own part of the episode below the threshold) and judged on
+    it, so a model is kept on one try, as with one env, not on the best of ``n_envs`` tries begun at once
+    (tuning.md, "Several envs on a task that pays costs"). A kept model is taken by every env, whose tries
+    under way become its own (judged on their own part); when it is left, every env gets a new model.
+    Tasks that pay rewards > 0: :class:`PopulationQIGMN`. Not adopted (Acrobot-v1, 4 envs, seeds 2740-2751:
+    first-100 -170.3 against the defaults' -161.5, last-100 -101.8 against -115.1, 8/12 solved in both).
+
+        python docs/research/several_envs.py --model-class population.CostPopulationQIGMN --env Acrobot-v1 \\
+            --n-envs 4 --seeds 2740-2751
+    """
+
+    def _cost_population(self) -> bool:
+        control = self.episode_control
+        return (
+            self.n_envs > 1
+            and self._cuts_tries()
+            and self._max_reward <= 0.0
+            and self._time_limit is not None
+            and control.freeze_threshold is not None  # type: ignore[union-attr]
+            and control.freeze_threshold < 0.0  # type: ignore[union-attr]
+        )
+
+    def _ensure_slots(self) -> None:
+        if self._slots is None:
+            self._slots = [self._attached()] * self.n_envs
+
+    def _begin_try(self, j: int) -> None:
+        """Env ``j``'s try under way now belongs to the model in its slot (judged on its own part)."""
+        self._try_start[j] = self._episode_return[j]
+        self._mid_try[j] = self._episode_steps[j] > 0
+        self._try_steps[j] = 0
+
+    def _cut_tries(self) -> None:
+        if not self._cost_population():
+            super()._cut_tries()
+            return
+        self._ensure_slots()
+        control = self.episode_control
+        assert control is not None and self._slots is not None
+        if control.frozen:
+            return
+        own = self._episode_return - self._try_start
+        for i in np.flatnonzero(own < control.freeze_threshold):  # type: ignore[operator]
+            event = control.cut_try(float(own[i]), self._max_reward)
+            if event is None:
+                continue
+            self._new_model()
+            self._slots[i] = self._attached()
+            self._begin_try(int(i))
+            if self.verbose >= 2:
+                print(f"QIGMN: restart at step {self.num_timesteps}, env {i} ({event.reason})")
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        if not self._cost_population() or self.episode_control is None:
+            super()._update_info_buffer(infos, dones)
+            return
+        super(QIGMN, self)._update_info_buffer(infos, dones)
+        self._ensure_slots()
+        for i, info in enumerate(infos):
+            if info.get("episode") is not None:
+                self._end_cost_episode(infos, i)
+
+    def _end_cost_episode(self, infos: list[dict[str, Any]], i: int) -> None:
+        assert self._slots is not None and self.episode_control is not None
+        self._observe_return_ceiling(infos, [i])
+        whole_try = not bool(self._mid_try[i])
+        self._set_ending([i])
+        others = [int(j) for j in np.flatnonzero(np.arange(self.n_envs) != i)]
+        for event in self.episode_control.end_episodes(self._try_returns(infos, [i])):
+            if event.kind == "frozen":
+                if self.prior is not None:
+                    self.prior.kept(whole_try)
+                self.exploration_rate = 0.0
+                self._slots = [self._slots[i]] * self.n_envs
+                for j in others:
+                    self._begin_try(j)
+                    self._stale_stacks[j] = True  # other models' steps, as at the defaults' restart
+            elif event.kind == "unfrozen":
+                for j in others:
+                    self._new_model()
+                    self._slots[j] = self._attached()
+                    self._begin_try(j)
+                    self._stale_stacks[j] = True
+            elif event.kind == "restart":
+                self._new_model()
+                self._slots[i] = self._attached()
+            if self.verbose >= 2:
+                print(f"QIGMN: {event.kind} at step {self.num_timesteps}, env {i} ({event.reason})")
+        if self.prior is not None:
+            self.prior.episodes_ended(1, self.episode_control.has_span)
