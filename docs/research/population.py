@@ -48,6 +48,31 @@ class PopulationQIGMN(QIGMN):
         assert self._slots is not None
         self.policy.igmn, self.policy.prior_weights, self.policy.prior_centre = self._slots[i]
 
+    def _ensure_slots(self) -> None:
+        """Every env starts in the model attached now (the population begins mid-run)."""
+        if self._slots is None:
+            self._slots = [self._attached()] * self.n_envs
+
+    def _new_slot_model(self, i: int) -> None:
+        """A new model (estimator and prior draw) in env ``i``'s slot."""
+        assert self._slots is not None
+        self._new_model()
+        self._slots[i] = self._attached()
+
+    def _others(self, i: int) -> list[int]:
+        return [j for j in range(self.n_envs) if j != i]
+
+    def _renew_others(self, i: int) -> None:
+        """Every env but ``i`` gets a new model; their episodes under way are neither judged nor learned."""
+        for j in self._others(i):
+            self._new_slot_model(j)
+            self._hand_over(j)
+
+    def _hand_over(self, j: int) -> None:
+        """Env ``j``'s try under way changes model: not judged, and its stack not learned."""
+        self._mixed_try[j] = True
+        self._stale_stacks[j] = True
+
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -71,8 +96,7 @@ class PopulationQIGMN(QIGMN):
             super()._update_info_buffer(infos, dones)
             return
         super(QIGMN, self)._update_info_buffer(infos, dones)  # SB3's episode-info buffer only
-        if self._slots is None:
-            self._slots = [self._attached()] * self.n_envs
+        self._ensure_slots()
         for i, info in enumerate(infos):
             if info.get("episode") is not None:
                 self._end_episode(infos, i)
@@ -88,23 +112,16 @@ class PopulationQIGMN(QIGMN):
                 if self.prior is not None:
                     self.prior.kept(whole_try)
                 self.exploration_rate = 0.0
-                others = np.arange(self.n_envs) != i
                 self._slots = [self._slots[i]] * self.n_envs
-                self._mixed_try[others] = True  # episodes under way by other models: not judged
-                self._stale_stacks[others] = True  # nor learned
+                for j in self._others(i):
+                    self._hand_over(j)  # episodes under way by other models: neither judged nor learned
             elif event.kind == "unfrozen":
                 # The kept model was left: the other slots hold it too, and their episodes under way
                 # would judge it again (and keep it on a whole try that began while it was frozen).
-                # Each gets a new model there, as the defaults' restart hands every env a new model;
-                # those tries are mixed, so neither judged nor learned.
-                for j in np.flatnonzero(np.arange(self.n_envs) != i):
-                    self._new_model()
-                    self._slots[j] = self._attached()
-                    self._mixed_try[j] = True
-                    self._stale_stacks[j] = True
+                # Each gets a new model there, as the defaults' restart hands every env a new model.
+                self._renew_others(i)
             elif event.kind == "restart":
-                self._new_model()
-                self._slots[i] = self._attached()
+                self._new_slot_model(i)
             if self.verbose >= 2:
                 print(f"QIGMN: {event.kind} at step {self.num_timesteps}, env {i} ({event.reason})")
         if self.prior is not None:
@@ -147,10 +164,9 @@ class LeaderQIGMN(PopulationQIGMN):
             cand = int(np.argmax(self._own_return))
             if self._own_return[cand] > self._best_missed:
                 self._leader = cand
-                for j in np.flatnonzero(np.arange(self.n_envs) != cand):
+                for j in self._others(cand):
                     self._slots[j] = self._slots[cand]
-                    self._mixed_try[j] = True
-                    self._stale_stacks[j] = True
+                    self._hand_over(j)
                     self._own_return[j] = 0.0
         super()._on_step()
 
@@ -168,13 +184,9 @@ class LeaderQIGMN(PopulationQIGMN):
         if i == self._leader:
             self._leader = None
             if missed:  # the others play the leader: each gets a new model, as at the defaults' restart
-                for j in np.flatnonzero(np.arange(self.n_envs) != i):
-                    self._new_model()
-                    self._slots[j] = self._attached()
-                    self._mixed_try[j] = True
-                    self._stale_stacks[j] = True
-                    if self._own_return is not None:
-                        self._own_return[j] = 0.0
+                self._renew_others(i)
+                if self._own_return is not None:
+                    self._own_return[self._others(i)] = 0.0
 
 
 class CostPopulationQIGMN(PopulationQIGMN):
@@ -202,9 +214,8 @@ class CostPopulationQIGMN(PopulationQIGMN):
             and control.freeze_threshold < 0.0  # type: ignore[union-attr]
         )
 
-    def _ensure_slots(self) -> None:
-        if self._slots is None:
-            self._slots = [self._attached()] * self.n_envs
+    def _in_population(self) -> bool:
+        return super()._in_population() or self._cost_population()
 
     def _begin_try(self, j: int) -> None:
         """Env ``j``'s try under way now belongs to the model in its slot (judged on its own part)."""
@@ -226,28 +237,20 @@ class CostPopulationQIGMN(PopulationQIGMN):
             event = control.cut_try(float(own[i]), self._max_reward)
             if event is None:
                 continue
-            self._new_model()
-            self._slots[i] = self._attached()
+            self._new_slot_model(int(i))
             self._begin_try(int(i))
             if self.verbose >= 2:
                 print(f"QIGMN: restart at step {self.num_timesteps}, env {i} ({event.reason})")
 
-    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
-        if not self._cost_population() or self.episode_control is None:
-            super()._update_info_buffer(infos, dones)
+    def _end_episode(self, infos: list[dict[str, Any]], i: int) -> None:
+        if not self._cost_population():
+            super()._end_episode(infos, i)
             return
-        super(QIGMN, self)._update_info_buffer(infos, dones)
-        self._ensure_slots()
-        for i, info in enumerate(infos):
-            if info.get("episode") is not None:
-                self._end_cost_episode(infos, i)
-
-    def _end_cost_episode(self, infos: list[dict[str, Any]], i: int) -> None:
         assert self._slots is not None and self.episode_control is not None
         self._observe_return_ceiling(infos, [i])
         whole_try = not bool(self._mid_try[i])
         self._set_ending([i])
-        others = [int(j) for j in np.flatnonzero(np.arange(self.n_envs) != i)]
+        others = self._others(i)
         for event in self.episode_control.end_episodes(self._try_returns(infos, [i])):
             if event.kind == "frozen":
                 if self.prior is not None:
@@ -259,13 +262,11 @@ class CostPopulationQIGMN(PopulationQIGMN):
                     self._stale_stacks[j] = True  # other models' steps, as at the defaults' restart
             elif event.kind == "unfrozen":
                 for j in others:
-                    self._new_model()
-                    self._slots[j] = self._attached()
+                    self._new_slot_model(j)
                     self._begin_try(j)
                     self._stale_stacks[j] = True
             elif event.kind == "restart":
-                self._new_model()
-                self._slots[i] = self._attached()
+                self._new_slot_model(i)
             if self.verbose >= 2:
                 print(f"QIGMN: {event.kind} at step {self.num_timesteps}, env {i} ({event.reason})")
         if self.prior is not None:

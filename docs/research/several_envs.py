@@ -49,6 +49,7 @@ def run(env_id: str, n_envs: int, seed: int, episodes: int = 300, model_class: s
     from generality import register_tasks  # the tuning variants, in this worker
 
     from sb3_qigmn import QIGMN
+    from sb3_qigmn.evaluation import episodes_before_solve
 
     register_tasks()
     if model_class:  # a research variant, "module.Class" importable from docs/research
@@ -60,8 +61,7 @@ def run(env_id: str, n_envs: int, seed: int, episodes: int = 300, model_class: s
     recorder = EndedReturns(episodes)
     model.learn(10**7, callback=recorder)
     r = np.array(recorder.returns[:episodes])
-    windows = np.convolve(r, np.ones(100) / 100, "valid")
-    solved = next((i for i, m in enumerate(windows) if m >= threshold), None)
+    solved = episodes_before_solve(r, threshold)  # the suite's criterion (Gym's 100-episode window)
     return {
         "env": env_id,
         "n_envs": n_envs,

@@ -27,6 +27,7 @@ def run(env_id: str, limit: int, seed: int, episodes: int = 300) -> dict[str, An
     from several_envs import EndedReturns
 
     from sb3_qigmn import QIGMN
+    from sb3_qigmn.evaluation import episodes_before_solve
 
     env = gym.make(env_id, max_episode_steps=limit)
     model = QIGMN(env, seed=seed)
@@ -34,8 +35,7 @@ def run(env_id: str, limit: int, seed: int, episodes: int = 300) -> dict[str, An
     model.learn(10**8, callback=recorder)
     r = np.array(recorder.returns[:episodes])
     threshold = env.spec.reward_threshold
-    windows = np.convolve(r, np.ones(100) / 100, "valid")
-    solved = next((i for i, m in enumerate(windows) if m >= threshold), None)
+    solved = episodes_before_solve(r, threshold)  # the suite's criterion (Gym's 100-episode window)
     return {
         "env": env_id,
         "limit": limit,
