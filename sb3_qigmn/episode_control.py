@@ -24,12 +24,15 @@ __all__ = ["EpisodeControl", "EpisodeEvent", "RandomPrior", "as_episode_control"
 class EpisodeEvent:
     """What :meth:`EpisodeControl.end_episodes` decided: ``kind`` and why (for the verbose log)."""
 
-    kind: Literal["frozen", "unfrozen", "restart"]
+    kind: Literal["frozen", "unfrozen", "restart", "adaptive"]
     reason: str
 
 
 # A tenth of the returns' span: measured on tuning seeds and variants (docs/research/tuning.md).
 DEFAULT_SPAN_TOLERANCE = 0.1
+# A fifth of the first 100 episodes, chosen before any run (docs/research/tuning.md, "A published threshold
+# that no try reaches, on a task that pays rewards").
+DEFAULT_UNREACHED_EPISODES = 20
 
 
 def is_count(value: object) -> bool:
@@ -79,6 +82,14 @@ class EpisodeControl:
         played as many steps as the algorithm's stack holds without its episode ending has lost too
         (:meth:`cut_endless_try`). Needs ``restart_episodes=1`` (a lost try ends its model). False: every
         try is a whole episode.
+    :param unreached_episodes: on a task that pays rewards > 0, once this many training returns have been
+        judged and none reached the published ``freeze_threshold``, that threshold gives way to the adaptive
+        one (``freeze_threshold=None``, the returns' statistics started afresh; :meth:`give_up_unreached`,
+        which the algorithm calls with the largest reward seen). Why: a threshold out of the search's reach
+        (LunarLander's 200 for random linear priors) keeps no model, so every episode is a fresh draw, and
+        the training returns stay those of random linear policies. Not on a task that pays costs: there the
+        same switch kept MountainCar's models a little below -110 for good and lost every solve (tuning.md,
+        "A published cost threshold that no whole try reaches"). Needs ``span_tolerance``. None: never.
     """
 
     # The best return reachable, when the algorithm can tell it from what the task publishes and pays (a
@@ -96,6 +107,7 @@ class EpisodeControl:
         restart_episodes: int | None = None,
         restart_learns_episode: bool = True,
         cut_lost_tries: bool = False,
+        unreached_episodes: int | None = None,
     ) -> None:
         self.freeze_threshold = float(freeze_threshold) if is_finite_real(freeze_threshold) else freeze_threshold
         self.freeze_window = freeze_window
@@ -105,6 +117,7 @@ class EpisodeControl:
         self.restart_episodes = restart_episodes
         self.restart_learns_episode = restart_learns_episode
         self.cut_lost_tries = cut_lost_tries
+        self.unreached_episodes = unreached_episodes
         self._check_parameters()
         self.frozen = False
         self.n_restarts = 0
@@ -114,6 +127,8 @@ class EpisodeControl:
         self._best = -math.inf  # best and worst training return so far (span_tolerance, adaptive threshold)
         self._worst = math.inf
         self._unfrozen_in_a_row = 0
+        self._judged = 0  # training returns judged so far (unreached_episodes)
+        self._reached = False  # one of them reached the published freeze_threshold
 
     def _check_parameters(self) -> None:
         """ValueError naming the first bad argument."""
@@ -138,6 +153,9 @@ class EpisodeControl:
             # A lost try ends its model: with more episodes per model the cut would overrule that count.
             "cut_lost_tries": isinstance(self.cut_lost_tries, (bool, np.bool_))
             and (not self.cut_lost_tries or self.restart_episodes == 1),
+            # The adaptive threshold it switches to needs span_tolerance (see above).
+            "unreached_episodes": self.unreached_episodes is None
+            or (is_count(self.unreached_episodes) and self.span_tolerance is not None),
         }
         for name, ok in checks.items():
             if not ok:
@@ -150,7 +168,9 @@ class EpisodeControl:
         Freeze at the task's published ``reward_threshold`` after one episode, or, for a task that
         publishes none, at the adaptive threshold; thaw when the returns played frozen fall a tenth of
         the returns' span below it; a new model after every unfrozen episode, and at once when a try on
-        a task that pays costs has lost (``cut_lost_tries``). Nothing in it is per task.
+        a task that pays costs has lost (``cut_lost_tries``); on a task that pays rewards > 0, the
+        adaptive threshold once 20 returns have missed a published one (``unreached_episodes``).
+        Nothing in it is per task.
         """
         return cls(
             freeze_threshold=reward_threshold,
@@ -158,6 +178,7 @@ class EpisodeControl:
             span_tolerance=DEFAULT_SPAN_TOLERANCE,
             restart_episodes=1,
             cut_lost_tries=True,
+            unreached_episodes=DEFAULT_UNREACHED_EPISODES,
         )
 
     def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
@@ -170,6 +191,8 @@ class EpisodeControl:
         if not returns:
             return []
         for r in returns:
+            self._judged += 1
+            self._reached = self._reached or (self.freeze_threshold is not None and float(r) >= self.freeze_threshold)
             self._returns.append(float(r))
             self._best, self._worst = max(self._best, float(r)), min(self._worst, float(r))
             if self.frozen and (self.unfreeze_margin is not None or self.span_tolerance is not None):
@@ -182,6 +205,27 @@ class EpisodeControl:
                 self._count_restart()
                 events.append(EpisodeEvent("restart", f"{n} episode{'s' if n != 1 else ''} in a row unfrozen"))
         return events
+
+    def give_up_unreached(self, max_reward: float) -> EpisodeEvent | None:
+        """An ``"adaptive"`` event when the published threshold gives way to the adaptive one
+        (``unreached_episodes``), else None. The algorithm calls it after :meth:`end_episodes`.
+
+        The switch: ``freeze_threshold`` becomes None, and the returns seen (best, worst, the last
+        ``freeze_window``) are forgotten, so the adaptive threshold is measured from the tries that follow
+        (no model is frozen then: none reached the threshold).
+
+        :param max_reward: the largest raw reward seen so far (-inf before any)
+        """
+        if self.unreached_episodes is None or self.freeze_threshold is None or self._reached or max_reward <= 0.0:
+            return None
+        if self._judged < self.unreached_episodes:
+            return None
+        missed = self.freeze_threshold
+        self.freeze_threshold = None
+        self.frozen, self._spell = False, []
+        self._returns.clear()
+        self._best, self._worst = -math.inf, math.inf
+        return EpisodeEvent("adaptive", f"no return of {self._judged} reached the published threshold {missed:.1f}")
 
     def cut_try(self, try_return: float, max_reward: float) -> EpisodeEvent | None:
         """A ``"restart"`` event when the try under way has lost (``cut_lost_tries``), else None.
@@ -235,8 +279,10 @@ class EpisodeControl:
         self.n_restarts += 1
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        # An EpisodeControl pickled (saved with a QIGMN) by a version before lost tries were cut judged whole episodes.
-        self.__dict__.update({"cut_lost_tries": False, **state})
+        # An EpisodeControl pickled (saved with a QIGMN) by a version before lost tries were cut judged whole
+        # episodes, and one before unreached_episodes kept its published threshold.
+        defaults = {"cut_lost_tries": False, "unreached_episodes": None, "_judged": 0, "_reached": False}
+        self.__dict__.update({**defaults, **state})
 
     def _judge(self) -> EpisodeEvent | None:
         """Freeze on the mean of the last ``freeze_window`` returns; thaw by either rule."""

@@ -243,7 +243,7 @@ class QIGMN(StackAlgorithm):
         self._stale_stacks = np.zeros(0, dtype=bool)
         # The range of the rewards learned from so far (q_init/q_clip "auto"); (inf, -inf) before any.
         self._reward_range = (math.inf, -math.inf)
-        self._max_reward = -math.inf  # the largest raw reward seen (cut_lost_tries); it describes the task
+        self._max_reward = -math.inf  # the largest raw reward seen (cut_lost_tries, unreached_episodes): the task's kind
         self._last_td_error = float("nan")
         if _init_setup_model:
             self._setup_model()
@@ -339,6 +339,11 @@ class QIGMN(StackAlgorithm):
 
     def _cuts_tries(self) -> bool:
         return isinstance(self.episode_control, EpisodeControl) and self.episode_control.cut_lost_tries
+
+    def _watches_rewards(self) -> bool:
+        """Whether the episode control reads the largest reward seen (lost tries, an unreached threshold)."""
+        control = self.episode_control
+        return isinstance(control, EpisodeControl) and (control.cut_lost_tries or control.unreached_episodes is not None)
 
     def _return_bounds(self) -> tuple[float, float] | None:
         """Bounds of any discounted return with rewards in the range seen.
@@ -557,6 +562,8 @@ class QIGMN(StackAlgorithm):
             self._on_event(event)
         if self.prior is not None:
             self.prior.episodes_ended(len(ended), self.episode_control.has_span)
+        if (event := self.episode_control.give_up_unreached(self._max_reward)) is not None:
+            self._on_event(event)  # after the prior has read this episode's span
 
     def _observe_return_ceiling(self, infos: list[dict[str, Any]], ended: list[int]) -> None:
         """Tell the episode control the best return reachable, when the episodes that ended show it.
@@ -664,8 +671,9 @@ class QIGMN(StackAlgorithm):
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        """Store the step; widen the largest reward magnitude seen (``reward_scale="auto"``); with
-        ``cut_lost_tries``, also add its raw rewards to the episodes' returns.
+        """Store the step; widen the largest reward magnitude seen (``reward_scale="auto"``) and, for the
+        episode control, the largest reward; with ``cut_lost_tries``, also add its raw rewards to the
+        episodes' returns.
 
         Once a reward > 0 has been seen no try can be cut again (``cut_try``), so the bookkeeping stops:
         on CartPole after the first step, which then costs one comparison.
@@ -676,11 +684,11 @@ class QIGMN(StackAlgorithm):
             largest = max(map(abs, raw.tolist()))  # a sixth of np.abs(raw).max()'s cost on one env's reward
             if largest > self._largest_reward:
                 self._largest_reward = largest
-        if self._max_reward > 0.0 or not self._cuts_tries():
+        if self._max_reward > 0.0 or not self._watches_rewards():
             return
         raw = np.asarray(raw, dtype=np.float64).reshape(-1)
         self._max_reward = max(self._max_reward, float(raw.max()))
-        if self._max_reward > 0.0:
+        if self._max_reward > 0.0 or not self._cuts_tries():
             return
         self._episode_return += raw
         self._episode_steps += 1

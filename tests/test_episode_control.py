@@ -467,6 +467,64 @@ def test_an_episode_control_pickled_before_cuts_judges_whole_episodes() -> None:
 
 
 # ---------------------------------------------------------------------------
+# A published threshold that no return reaches (unreached_episodes)
+# ---------------------------------------------------------------------------
+def _unreached(n: int = 3) -> EpisodeControl:
+    return EpisodeControl(200.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=n)
+
+
+def test_default_gives_up_a_published_threshold_after_20_returns() -> None:
+    assert EpisodeControl.default(200.0).unreached_episodes == 20
+    assert EpisodeControl(200.0).unreached_episodes is None
+
+
+def test_a_threshold_no_return_reaches_gives_way_to_the_adaptive_one() -> None:
+    control = _unreached()
+    for r in (-300.0, -100.0):
+        assert _kinds(control.end_episodes([r])) == ["restart"]
+        assert control.give_up_unreached(1.0) is None  # 1 and 2 returns judged: not yet
+    control.end_episodes([-250.0])
+    event = control.give_up_unreached(1.0)
+    assert event == EpisodeEvent("adaptive", "no return of 3 reached the published threshold 200.0")
+    assert control.freeze_threshold is None and not control.frozen
+    # The returns before the switch are forgotten: the adaptive threshold is measured afresh.
+    assert control.threshold is None and not control.has_span and len(control._returns) == 0
+    assert control.give_up_unreached(1.0) is None  # once only
+    # By hand: 10 (no span yet: no threshold), then 50 >= 50 - 0.1 * (50 - 10) = 46: kept.
+    assert _one_at_a_time(control, [10.0, 50.0]) == [["restart"], ["frozen"]]
+    assert control.threshold == pytest.approx(46.0)
+
+
+def test_a_threshold_once_reached_is_kept() -> None:
+    control = _unreached()
+    _one_at_a_time(control, [-300.0, 250.0, -100.0, -50.0])  # 250 reached it (kept, then thawed)
+    assert control.give_up_unreached(1.0) is None and control.freeze_threshold == 200.0
+
+
+def test_a_task_that_pays_costs_keeps_its_threshold() -> None:
+    control = EpisodeControl(-100.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=2)
+    _one_at_a_time(control, [-500.0] * 5)
+    for max_reward in (-1.0, 0.0, -math.inf):  # costs only, or no reward seen: the rule does not act
+        assert control.give_up_unreached(max_reward) is None
+    assert control.freeze_threshold == -100.0
+    assert control.give_up_unreached(0.5) is not None  # a reward > 0 seen: it does
+
+
+def test_an_adaptive_control_has_no_threshold_to_give_up() -> None:
+    control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=1)
+    _one_at_a_time(control, [1.0, 2.0, 3.0])
+    assert control.give_up_unreached(1.0) is None and control.freeze_threshold is None
+
+
+def test_an_episode_control_pickled_before_unreached_episodes_keeps_its_threshold() -> None:
+    old = EpisodeControl.__new__(EpisodeControl)
+    state = {k: v for k, v in _unreached(1).__dict__.items() if k not in ("unreached_episodes", "_judged", "_reached")}
+    old.__setstate__(state)
+    _one_at_a_time(old, [-300.0, -200.0])
+    assert old.unreached_episodes is None and old.give_up_unreached(1.0) is None and old.freeze_threshold == 200.0
+
+
+# ---------------------------------------------------------------------------
 # Validation
 # ---------------------------------------------------------------------------
 @pytest.mark.parametrize(
@@ -508,6 +566,11 @@ def test_an_episode_control_pickled_before_cuts_judges_whole_episodes() -> None:
         # A lost try ends its model, so a model cannot also be given several episodes.
         ({"cut_lost_tries": True}, "cut_lost_tries=True"),
         ({"cut_lost_tries": True, "restart_episodes": 3}, "cut_lost_tries=True"),
+        ({"unreached_episodes": 0, "span_tolerance": 0.1}, "unreached_episodes=0"),
+        ({"unreached_episodes": 2.5, "span_tolerance": 0.1}, "unreached_episodes=2.5"),
+        ({"unreached_episodes": True, "span_tolerance": 0.1}, "unreached_episodes=True"),
+        # The adaptive threshold it switches to needs span_tolerance.
+        ({"unreached_episodes": 20}, "unreached_episodes=20"),
     ],
 )
 def test_bad_arguments_name_themselves(kwargs: dict[str, Any], name: str) -> None:

@@ -92,6 +92,25 @@ def _cost_task(goal_at: int | None = None, n_envs: int = 1) -> DummyVecEnv:
     return make_vec_env(lambda: TimeLimit(CostEnv(goal_at), 20), n_envs=n_envs)  # Monitor: the returns
 
 
+class FarThresholdEnv(gym.Env):
+    """Pays +1 per step (a task that pays rewards); its spec publishes a ``reward_threshold`` (1000) that
+    no episode of its time limit (5 steps, with ``TimeLimit``) can reach."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    spec = gym.envs.registration.EnvSpec("sb3_qigmn_test/FarThreshold-v0", reward_threshold=1000.0, max_episode_steps=5)
+
+    def __init__(self) -> None:
+        self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        return np.zeros(1, np.float32), 1.0, False, False, {}
+
+
 class SpaceEnv(gym.Env):
     """An env with arbitrary spaces, for the bad-input checks."""
 
@@ -520,6 +539,22 @@ def test_a_constant_reward_and_a_time_limit_give_the_adaptive_threshold_its_ceil
     model.save(tmp_path / "m.zip")
     loaded = QIGMN.load(tmp_path / "m.zip", env=make_vec_env(_unpublished_cartpole_id(), n_envs=1))
     assert loaded.episode_control.return_ceiling == 500.0 and loaded._reward_rate == 1.0
+
+
+def test_a_published_threshold_no_episode_reaches_gives_way_on_a_paying_task(capsys: pytest.CaptureFixture) -> None:
+    """The defaults (``unreached_episodes=20``): after 20 episodes below the threshold, the adaptive one."""
+    model = QIGMN(make_vec_env(lambda: TimeLimit(FarThresholdEnv(), 5)), seed=0, verbose=2)
+    model.learn(19 * 5)  # 19 episodes of 5 steps
+    assert model.episode_control.freeze_threshold == 1000.0
+    model.learn(5, reset_num_timesteps=False)  # the 20th
+    assert model.episode_control.freeze_threshold is None
+    assert "QIGMN: adaptive at step 100 (no return of 20 reached the published threshold 1000.0)" in capsys.readouterr().out
+
+
+def test_a_published_threshold_no_episode_reaches_stays_on_a_task_that_pays_costs() -> None:
+    model = QIGMN(_cost_task(), seed=0)  # threshold -5, every episode -20 (the goal is never reached)
+    model.learn(30 * 20)
+    assert model.episode_control.freeze_threshold == -5.0
 
 
 def test_no_ceiling_from_costs_or_from_rewards_that_vary() -> None:
