@@ -185,8 +185,12 @@ def test_unknown_policy_name_with_env() -> None:
 @pytest.mark.parametrize("n_envs", [1, 2])
 def test_learn_with_truncation(n_envs: int) -> None:
     env = make_vec_env("CartPole-v1", n_envs=n_envs, seed=0, env_kwargs={"max_episode_steps": 20})
-    model = QIGMN(env=env, buffer_size=8, seed=0)
+    # The defaults' control without the unreached-threshold switch: with 20 steps 475 is out of reach, and
+    # the switch would keep models (a kept model learns nothing); this counts the learning of unkept ones.
+    control = {"freeze_threshold": 475.0, "freeze_window": 1, "span_tolerance": 0.1, "restart_episodes": 1}
+    model = QIGMN(env=env, buffer_size=8, seed=0, episode_control={**control, "cut_lost_tries": True})
     model.learn(600)
+    assert not model.frozen_ and model.episode_control.freeze_threshold == 475.0
     assert model.num_timesteps >= 600
     assert model._n_updates > 0 and model.igmn.n_components_ >= 1
     # every stored transition is learned exactly once, or dropped with a stack under way at a restart (with
