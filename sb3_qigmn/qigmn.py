@@ -121,7 +121,7 @@ class QIGMN(StackAlgorithm):
         an episode may end). None: no clipping.
     :param episode_control: an :class:`~sb3_qigmn.episode_control.EpisodeControl` or the dict of its
         arguments: freeze learning at a return threshold (the paper's trick), thaw, restart, cut a lost
-        try mid-episode. ``"auto"``:
+        try mid-episode, give up a published threshold that no return reaches. ``"auto"``:
         :meth:`EpisodeControl.default` at the env's ``spec.reward_threshold`` (an adaptive threshold when
         the env publishes none). None: off (learn on every episode).
     :param prior: a :class:`~sb3_qigmn.episode_control.RandomPrior` or the dict of its arguments
@@ -243,7 +243,7 @@ class QIGMN(StackAlgorithm):
         self._stale_stacks = np.zeros(0, dtype=bool)
         # The range of the rewards learned from so far (q_init/q_clip "auto"); (inf, -inf) before any.
         self._reward_range = (math.inf, -math.inf)
-        self._max_reward = -math.inf  # the largest raw reward seen (cut_lost_tries, unreached_episodes): the task's kind
+        self._max_reward = -math.inf  # the largest raw reward seen (lost tries, unreached threshold): the task's kind
         self._last_td_error = float("nan")
         if _init_setup_model:
             self._setup_model()
@@ -343,7 +343,9 @@ class QIGMN(StackAlgorithm):
     def _watches_rewards(self) -> bool:
         """Whether the episode control reads the largest reward seen (lost tries, an unreached threshold)."""
         control = self.episode_control
-        return isinstance(control, EpisodeControl) and (control.cut_lost_tries or control.unreached_episodes is not None)
+        if not isinstance(control, EpisodeControl):
+            return False
+        return control.cut_lost_tries or control.unreached_episodes is not None
 
     def _return_bounds(self) -> tuple[float, float] | None:
         """Bounds of any discounted return with rewards in the range seen.

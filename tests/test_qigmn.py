@@ -552,7 +552,8 @@ def test_a_published_threshold_no_episode_reaches_gives_way_on_a_paying_task(cap
     assert model.episode_control.freeze_threshold == 1000.0
     model.learn(5, reset_num_timesteps=False)  # the 20th
     assert model.episode_control.freeze_threshold is None
-    assert "QIGMN: adaptive at step 100 (no return of 20 reached the published threshold 1000.0)" in capsys.readouterr().out
+    message = "QIGMN: adaptive at step 100 (no return of 20 reached the published threshold 1000.0)"
+    assert message in capsys.readouterr().out
 
 
 def test_a_published_threshold_no_episode_reaches_stays_on_a_task_that_pays_costs() -> None:

@@ -10,8 +10,10 @@ training episodes have ended, a reward > 0 has been seen and no try has returned
 the episode control switches to the adaptive threshold, its statistics started afresh. On CartPole a try
 returns 475 within the first episodes on nearly every seed, so the switch should seldom act.
 
-    PYTHONPATH=docs/research python benchmarks/sweep.py --model-class unreached_reward_threshold.UnreachedRewardThresholdQIGMN \\
-        --env sb3_qigmn_tune/LunarLanderWind-v3 --seeds 2828-2839 --max-episodes 300 --workers 2 --full '{"n_timesteps": 300000}'
+    PYTHONPATH=docs/research python benchmarks/sweep.py \\
+        --model-class unreached_reward_threshold.UnreachedRewardThresholdQIGMN \\
+        --env sb3_qigmn_tune/LunarLanderWind-v3 --seeds 2828-2837 --max-episodes 300 --workers 2 \\
+        --full '{"n_timesteps": 300000}'
 """
 
 from __future__ import annotations
