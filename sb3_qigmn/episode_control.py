@@ -128,7 +128,6 @@ class EpisodeControl:
         self._worst = math.inf
         self._unfrozen_in_a_row = 0
         self._judged = 0  # training returns judged so far (unreached_episodes)
-        self._reached = False  # one of them reached the published freeze_threshold
 
     def _check_parameters(self) -> None:
         """ValueError naming the first bad argument."""
@@ -192,7 +191,6 @@ class EpisodeControl:
             return []
         for r in returns:
             self._judged += 1
-            self._reached = self._reached or (self.freeze_threshold is not None and float(r) >= self.freeze_threshold)
             self._returns.append(float(r))
             self._best, self._worst = max(self._best, float(r)), min(self._worst, float(r))
             if self.frozen and (self.unfreeze_margin is not None or self.span_tolerance is not None):
@@ -216,7 +214,9 @@ class EpisodeControl:
 
         :param max_reward: the largest raw reward seen so far (-inf before any)
         """
-        if self.unreached_episodes is None or self.freeze_threshold is None or self._reached or max_reward <= 0.0:
+        if self.unreached_episodes is None or self.freeze_threshold is None or max_reward <= 0.0:
+            return None
+        if self._best >= self.freeze_threshold:  # a return reached it (the best of all judged so far)
             return None
         if self._judged < self.unreached_episodes:
             return None
@@ -281,7 +281,7 @@ class EpisodeControl:
     def __setstate__(self, state: dict[str, Any]) -> None:
         # An EpisodeControl pickled (saved with a QIGMN) by a version before lost tries were cut judged whole
         # episodes, and one before unreached_episodes kept its published threshold.
-        defaults = {"cut_lost_tries": False, "unreached_episodes": None, "_judged": 0, "_reached": False}
+        defaults = {"cut_lost_tries": False, "unreached_episodes": None, "_judged": 0}
         self.__dict__.update({**defaults, **state})
 
     def _judge(self) -> EpisodeEvent | None:

@@ -518,7 +518,7 @@ def test_an_adaptive_control_has_no_threshold_to_give_up() -> None:
 
 def test_an_episode_control_pickled_before_unreached_episodes_keeps_its_threshold() -> None:
     old = EpisodeControl.__new__(EpisodeControl)
-    state = {k: v for k, v in _unreached(1).__dict__.items() if k not in ("unreached_episodes", "_judged", "_reached")}
+    state = {k: v for k, v in _unreached(1).__dict__.items() if k not in ("unreached_episodes", "_judged")}
     old.__setstate__(state)
     _one_at_a_time(old, [-300.0, -200.0])
     assert old.unreached_episodes is None and old.give_up_unreached(1.0) is None and old.freeze_threshold == 200.0
