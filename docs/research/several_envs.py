@@ -43,13 +43,32 @@ class EndedReturns(BaseCallback):
         return len(self.returns) < self.n
 
 
+def train_and_summarize(model: Any, threshold: float | None, episodes: int, steps: int) -> dict[str, Any]:
+    """Train ``model`` for ``episodes`` training episodes (at most ``steps`` steps) and summarize them.
+
+    :return: the episode (0-based) at which the mean of 100 consecutive training returns first reached
+        ``threshold`` (the suite's criterion; None: never, or no threshold), the first-100 and last-100
+        means of the returns in the order their episodes ended, and the episode control's restarts
+    """
+    from sb3_qigmn.evaluation import episodes_before_solve
+
+    recorder = EndedReturns(episodes)
+    model.learn(steps, callback=recorder)
+    r = np.array(recorder.returns[:episodes])
+    return {
+        "solved": None if threshold is None else episodes_before_solve(r, threshold),
+        "first100": float(r[:100].mean()),
+        "last100": float(r[-100:].mean()),
+        "restarts": model.episode_control.n_restarts,
+    }
+
+
 def run(env_id: str, n_envs: int, seed: int, episodes: int = 300, model_class: str = "") -> dict[str, Any]:
     import importlib
 
     from generality import register_tasks  # the tuning variants, in this worker
 
     from sb3_qigmn import QIGMN
-    from sb3_qigmn.evaluation import episodes_before_solve
 
     register_tasks()
     if model_class:  # a research variant, "module.Class" importable from docs/research
@@ -58,19 +77,7 @@ def run(env_id: str, n_envs: int, seed: int, episodes: int = 300, model_class: s
     # The solve criterion of the suite: the base task's threshold (CartPole variants without one: 475).
     threshold = gym.spec(env_id).reward_threshold or (475.0 if "CartPole" in env_id else 200.0)
     model = QIGMN(make_vec_env(env_id, n_envs=n_envs, seed=seed), seed=seed)
-    recorder = EndedReturns(episodes)
-    model.learn(10**7, callback=recorder)
-    r = np.array(recorder.returns[:episodes])
-    solved = episodes_before_solve(r, threshold)  # the suite's criterion (Gym's 100-episode window)
-    return {
-        "env": env_id,
-        "n_envs": n_envs,
-        "seed": seed,
-        "solved": solved,
-        "first100": float(r[:100].mean()),
-        "last100": float(r[-100:].mean()),
-        "restarts": model.episode_control.n_restarts,
-    }
+    return {"env": env_id, "n_envs": n_envs, "seed": seed, **train_and_summarize(model, threshold, episodes, 10**7)}
 
 
 def main() -> None:

@@ -25,19 +25,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 def run(seed: int, episodes: int = 300) -> dict[str, Any]:
     import gymnasium as gym
-    import numpy as np
     import torch
-    from several_envs import EndedReturns
+    from several_envs import train_and_summarize
 
     from sb3_qigmn import QIGMN
 
     torch.set_num_threads(1)
     env = gym.make("LunarLander-v3", enable_wind=True, wind_power=15.0, turbulence_power=1.5)
-    recorder = EndedReturns(episodes)
-    QIGMN(env, seed=seed).learn(400_000, callback=recorder)
-    returns = np.array(recorder.returns)
-    first, last = float(returns[:100].mean()), float(returns[-100:].mean())
-    return {"seed": seed, "first100": round(first, 1), "last100": round(last, 1)}
+    summary = train_and_summarize(QIGMN(env, seed=seed), None, episodes, 400_000)
+    return {"seed": seed, "first100": round(summary["first100"], 1), "last100": round(summary["last100"], 1)}
 
 
 def main() -> None:

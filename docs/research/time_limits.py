@@ -17,35 +17,20 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def run(env_id: str, limit: int, seed: int, episodes: int = 300) -> dict[str, Any]:
     import gymnasium as gym
-    from several_envs import EndedReturns
+    from several_envs import train_and_summarize
 
     from sb3_qigmn import QIGMN
-    from sb3_qigmn.evaluation import episodes_before_solve
 
     env = gym.make(env_id, max_episode_steps=limit)
-    model = QIGMN(env, seed=seed)
-    recorder = EndedReturns(episodes)
-    model.learn(10**8, callback=recorder)
-    r = np.array(recorder.returns[:episodes])
     threshold = env.spec.reward_threshold
-    solved = episodes_before_solve(r, threshold)  # the suite's criterion (Gym's 100-episode window)
-    return {
-        "env": env_id,
-        "limit": limit,
-        "seed": seed,
-        "threshold": threshold,
-        "solved": solved,
-        "first100": round(float(r[:100].mean()), 1),
-        "last100": round(float(r[-100:].mean()), 1),
-        "restarts": model.episode_control.n_restarts,
-    }
+    summary = train_and_summarize(QIGMN(env, seed=seed), threshold, episodes, 10**8)
+    summary["first100"], summary["last100"] = round(summary["first100"], 1), round(summary["last100"], 1)
+    return {"env": env_id, "limit": limit, "seed": seed, "threshold": threshold, **summary}
 
 
 def main() -> None:
