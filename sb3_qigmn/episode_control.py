@@ -66,9 +66,9 @@ class EpisodeControl:
         whose mean stays below the threshold is left in the end (Gym's 100-episode criterion is then out
         of its reach; docs/research/tuning.md, "A kept model must hold a published threshold"). With
         ``freeze_threshold=None`` it also sets the threshold (above), and the thaw compares the mean of the
-        ``n`` returns played frozen with ``best - 2 * sd - span_tolerance * span / sqrt(n)``, or, with a
-        :attr:`return_ceiling`, with the threshold less ``span_tolerance * span / n ** 0.25``, as a
-        published one; required then. None: off.
+        ``n`` returns played frozen with ``best - 2 * sd - span_tolerance * span / sqrt(n)`` (never below
+        the mean return of the tries judged while no model was kept), or, with a :attr:`return_ceiling`,
+        with the threshold less ``span_tolerance * span / n ** 0.25``, as a published one; required then. None: off.
     :param restart_episodes: after this many training episodes in a row that end unfrozen, the algorithm
         discards its estimator and builds a new one (a frozen episode resets the count). None: never.
     :param restart_learns_episode: whether the new model learns the stacks under way (the episode that
@@ -128,6 +128,8 @@ class EpisodeControl:
         self._worst = math.inf
         self._unfrozen_in_a_row = 0
         self._judged = 0  # training returns judged so far (unreached_episodes)
+        self._search_sum = 0.0  # sum and count of the returns judged while no model was kept (_adaptive_floor)
+        self._search_n = 0
 
     def _check_parameters(self) -> None:
         """ValueError naming the first bad argument."""
@@ -189,6 +191,9 @@ class EpisodeControl:
         """
         if not returns:
             return []
+        if not self.frozen:  # judged while no model is kept: what the search itself earns (_adaptive_floor)
+            self._search_sum += float(sum(returns))
+            self._search_n += len(returns)
         for r in returns:
             self._judged += 1
             self._returns.append(float(r))
@@ -225,6 +230,7 @@ class EpisodeControl:
         self.frozen, self._spell = False, []
         self._returns.clear()
         self._best, self._worst = -math.inf, math.inf
+        self._search_sum, self._search_n = 0.0, 0
         return EpisodeEvent("adaptive", f"no return of {self._judged} reached the published threshold {missed:.1f}")
 
     def cut_try(self, try_return: float, max_reward: float) -> EpisodeEvent | None:
@@ -281,7 +287,14 @@ class EpisodeControl:
     def __setstate__(self, state: dict[str, Any]) -> None:
         # An EpisodeControl pickled (saved with a QIGMN) by a version before lost tries were cut judged whole
         # episodes, and one before unreached_episodes kept its published threshold.
-        defaults = {"cut_lost_tries": False, "unreached_episodes": None, "_judged": 0}
+        # Before the search level (_adaptive_floor) it had no statistics of the search: they start at the load.
+        defaults = {
+            "cut_lost_tries": False,
+            "unreached_episodes": None,
+            "_judged": 0,
+            "_search_sum": 0.0,
+            "_search_n": 0,
+        }
         self.__dict__.update({**defaults, **state})
 
     def _judge(self) -> EpisodeEvent | None:
@@ -352,10 +365,20 @@ class EpisodeControl:
         return) is kept for good; a noisy model (a random start state) is not judged against the luckiest
         single return it or another model ever had. (With a :attr:`return_ceiling` the bar is the fixed
         one of :meth:`_judge` instead.)
+
+        The bar is never below the search's own level, the mean of the returns judged while no model was
+        kept (counted afresh at :meth:`give_up_unreached`): a kept model that earns less than a fresh draw
+        does on average is left. Why: heavy-tailed returns. One LunarLander episode of -15,730 widened the
+        spread to 1,171, and a model averaging -903 was kept for 229 episodes with the bar at -2,594
+        (tuning.md, "The adaptive thaw's bar at least the search's own level"). Kept models on Acrobot and
+        CartPole earn far more than the search, so there it does not bind.
         """
         n = len(self._spell)
         spread = float(np.std(self._spell, ddof=1)) if n > 1 else 0.0
-        return self._best - 2.0 * spread - self._span_allowance() / math.sqrt(n)
+        bar = self._best - 2.0 * spread - self._span_allowance() / math.sqrt(n)
+        if self._search_n:
+            bar = max(bar, self._search_sum / self._search_n)
+        return bar
 
     def _span_allowance(self) -> float:
         """``span_tolerance * (best - worst)`` of the training returns so far (0 before two differ)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from typing import Any
@@ -276,6 +277,44 @@ def test_a_return_ceiling_leaves_a_published_threshold_alone() -> None:
     assert control.threshold == 195.0
 
 
+def _adaptive() -> EpisodeControl:
+    return EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
+
+
+def _sd_bar(best: float, worst: float, spell: list[float]) -> float:
+    """The adaptive thaw bar without the search level, by hand: best - 2 sd - 0.1 * span / sqrt(n)."""
+    sd = float(np.std(spell, ddof=1)) if len(spell) > 1 else 0.0
+    return best - 2.0 * sd - 0.1 * (best - worst) / math.sqrt(len(spell))
+
+
+def test_the_adaptive_thaw_bar_is_never_below_the_search_level() -> None:
+    control = _adaptive()
+    # Judged unkept: -100 (no span), -300 (threshold -100 - 20 = -120: missed), -100 (kept): level -500 / 3.
+    assert _one_at_a_time(control, [-100.0, -300.0, -100.0]) == [["restart"], ["restart"], ["frozen"]]
+    level = (-100.0 - 300.0 - 100.0) / 3
+    # Played kept: -100 holds (bar max(-120, -166.7) = -120).
+    assert _one_at_a_time(control, [-100.0]) == [[]]
+    # Then one wild return: the spread drops the sd bar to about -2,920, far below the spell's mean of
+    # -1,050, which would keep the model; the search level (-166.7) does not, and leaves it.
+    spell = [-100.0, -2000.0]
+    assert _sd_bar(-100.0, -2000.0, spell) < np.mean(spell) < level
+    events = control.end_episodes([-2000.0])
+    assert _kinds(events) == ["unfrozen", "restart"]
+    assert events[0].reason == f"mean return -1050.0 of the 2 played frozen, below {level:.1f}"
+
+
+def test_the_search_level_counts_only_the_returns_judged_unkept() -> None:
+    control = _adaptive()
+    # Unkept: -100 (no span), 100 (kept at 80): the level is 0. The kept returns are not in it.
+    assert _one_at_a_time(control, [-100.0, 100.0, 100.0, 100.0, 100.0]) == [["restart"], ["frozen"], [], [], []]
+    spell = [100.0, 100.0, 100.0, -700.0]
+    assert _sd_bar(100.0, -700.0, spell) < np.mean(spell) < 0.0
+    events = control.end_episodes([-700.0])
+    # The bar is 0.0: with the kept returns counted it would read (-100 + 100 + 300 - 700) / 6 = -66.7.
+    assert _kinds(events) == ["unfrozen", "restart"]
+    assert events[0].reason == "mean return -100.0 of the 4 played frozen, below 0.0"
+
+
 def test_an_episode_control_pickled_before_return_ceilings_knows_none() -> None:
     control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
     state = {k: v for k, v in control.__dict__.items() if k != "return_ceiling"}
@@ -510,6 +549,18 @@ def test_a_task_that_pays_costs_keeps_its_threshold() -> None:
     assert control.give_up_unreached(0.5) is not None  # a reward > 0 seen: it does
 
 
+def test_the_search_level_is_counted_afresh_at_the_switch() -> None:
+    control = _unreached()
+    _one_at_a_time(control, [-1000.0] * 3)
+    assert control.give_up_unreached(1.0) is not None
+    # After the switch: 0 (no span), 100 (kept at 90); the search level is 50. Counted with the three
+    # returns of -1,000 before the switch it would be -580, below the sd bar, and the model would stay.
+    assert _one_at_a_time(control, [0.0, 100.0]) == [["restart"], ["frozen"]]
+    spell = [100.0, -200.0]
+    assert (-3000.0 + 0.0 + 100.0) / 5 < _sd_bar(100.0, -200.0, spell) < np.mean(spell) < 50.0
+    assert _one_at_a_time(control, [100.0, -200.0]) == [[], ["unfrozen", "restart"]]
+
+
 def test_an_adaptive_control_has_no_threshold_to_give_up() -> None:
     control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=1)
     _one_at_a_time(control, [1.0, 2.0, 3.0])
@@ -522,6 +573,20 @@ def test_an_episode_control_pickled_before_unreached_episodes_keeps_its_threshol
     old.__setstate__(state)
     _one_at_a_time(old, [-300.0, -200.0])
     assert old.unreached_episodes is None and old.give_up_unreached(1.0) is None and old.freeze_threshold == 200.0
+
+
+def test_an_episode_control_pickled_before_the_search_level_counts_it_from_the_load() -> None:
+    saved = _adaptive()
+    _one_at_a_time(saved, [0.0, 100.0])  # kept at 90, the level 50 not pickled
+    state = {k: copy.deepcopy(v) for k, v in saved.__dict__.items() if k not in ("_search_sum", "_search_n")}
+    old = EpisodeControl.__new__(EpisodeControl)
+    old.__setstate__(state)
+    # No unkept return counted since the load: the bar is the sd bar (about -346), and the spell's mean
+    # of -50 keeps the model, where the control that counted the level (50) leaves it.
+    spell = [100.0, -200.0]
+    assert _sd_bar(100.0, -200.0, spell) < np.mean(spell) < 50.0
+    assert _one_at_a_time(old, spell) == [[], []] and old.frozen
+    assert _one_at_a_time(saved, spell) == [[], ["unfrozen", "restart"]]
 
 
 # ---------------------------------------------------------------------------

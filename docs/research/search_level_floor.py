@@ -1,4 +1,6 @@
-"""Experiment (not in the product): a kept model is left once it returns less than the search does.
+"""Experiment, adopted in the twelfth session as ``EpisodeControl._adaptive_floor``; kept as the record of the
+measurement (run it against commit 1c63271 on ``PYTHONPATH``: on the product as it is now the class counts each
+return twice, which leaves the mean unchanged). A kept model is left once it returns less than the search does.
 
 Without a published threshold (and without a return ceiling) a kept model is left when the mean of its
 frozen returns falls below ``best - 2 * sd - span_tolerance * span / sqrt(n)``. A single wild return widens
