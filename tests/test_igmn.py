@@ -148,9 +148,14 @@ def test_recall_one_component_is_the_exact_gaussian_conditional() -> None:
         np.testing.assert_allclose(mean, want_mean, rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(cov, np.broadcast_to(want_cov, cov.shape), rtol=1e-8, atol=1e-10)
         # Without the covariance, one component takes a 2-D product (acting's route): the same conditional,
-        # bit for bit the stacked route's (the zoo entries' training returns depend on those bits).
+        # bit for bit the stacked route's on the same rows (the zoo entries' training returns depend on those
+        # bits). One row alone is the exact conditional too, and the same bits as that row given 2-D; it is
+        # not compared bit for bit with the row inside a batch of 7: OpenBLAS's small-matrix kernels
+        # (AVX-512 CPUs) sum a one-row product in another order than a 7-row one, 1 ulp apart.
         assert np.array_equal(fast.recall(X), mean)
-        assert np.array_equal(fast.recall(X[0]), mean[0])
+        one = fast.recall(X[0])
+        np.testing.assert_allclose(one, want_mean[0], rtol=1e-8, atol=1e-10)
+        assert one.shape == (DIM - n_in,) and np.array_equal(one, fast.recall(X[:1])[0])
 
 
 def test_one_component_learns_and_recalls_without_the_input_marginal() -> None:

@@ -41,3 +41,19 @@ class MemoryQIGMN(QIGMN):
                 super()._learn_stack(env_idx, old)
         super()._learn_stack(env_idx, stack)
         self._memory.append(stack)
+
+
+class CostMemoryQIGMN(MemoryQIGMN):
+    """:class:`MemoryQIGMN` on a task that pays costs only (every reward seen <= 0), as the lost-try cut.
+
+    Why (twelfth session): the memory lost far on CartPole (first-100 -154 and -193) but solved more of
+    the Acrobot heavy link (11/16 against 8/16, first-100 about the same), and the cost tasks are where
+    learning does not count in the suite (the learning-off row is as good). On a task that pays rewards > 0
+    it is the defaults exactly.
+    """
+
+    def _learn_stack(self, env_idx: int, stack: StackContents) -> None:
+        if self._max_reward > 0.0:
+            QIGMN._learn_stack(self, env_idx, stack)
+            return
+        super()._learn_stack(env_idx, stack)
