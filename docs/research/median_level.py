@@ -117,3 +117,36 @@ class FencedSpanControl(EpisodeControl):
 
 
 FencedSpanQIGMN = _with_control(FencedSpanControl)
+
+
+class QuartileKeepControl(EpisodeControl):
+    """:class:`EpisodeControl` that, after the unreached switch and without a return ceiling, keeps a try whose
+    return reaches the upper quartile of the unkept returns (at least 4 of them), or the adaptive threshold,
+    whichever is lower: where the published threshold is out of the search's reach (LunarLander), a model
+    better than three tries in four is worth playing while it earns more than the search (the thaw's level)."""
+
+    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
+        super().__init__(*args, **kwargs)
+        self._unkept: list[float] = []
+        self._switched = False
+
+    def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
+        if not self.frozen and self._switched:
+            self._unkept.extend(float(r) for r in returns)
+        return super().end_episodes(returns)
+
+    def give_up_unreached(self, max_reward: float) -> EpisodeEvent | None:
+        event = super().give_up_unreached(max_reward)
+        if event is not None:
+            self._switched, self._unkept = True, []
+        return event
+
+    @property
+    def threshold(self) -> float | None:
+        threshold = super().threshold
+        if threshold is None or not self._switched or self.return_ceiling is not None or len(self._unkept) < 4:
+            return threshold
+        return min(threshold, float(np.percentile(self._unkept, 75)))
+
+
+QuartileKeepQIGMN = _with_control(QuartileKeepControl)
