@@ -30,9 +30,9 @@ THRESHOLD = 475.0
 
 def run(job: tuple[str, dict[str, float], int]) -> dict[str, Any]:
     arm, physics, seed = job
-    import gymnasium as gym
     import numpy as np
     import torch
+    from generality import _cartpole
     from several_envs import EndedReturns
 
     from sb3_qigmn import QIGMN
@@ -40,12 +40,7 @@ def run(job: tuple[str, dict[str, float], int]) -> dict[str, Any]:
     from sb3_qigmn.evaluation import episodes_before_solve
 
     torch.set_num_threads(1)
-    env = gym.make("CartPole-v1")
-    for name, value in physics.items():
-        setattr(env.unwrapped, name, value)
-    if "length" in physics or "masspole" in physics:  # derived quantities CartPoleEnv computes in __init__
-        env.unwrapped.polemass_length = env.unwrapped.masspole * env.unwrapped.length
-        env.unwrapped.total_mass = env.unwrapped.masspole + env.unwrapped.masscart
+    env = _cartpole(**physics)()  # the suite's maker: it recomputes CartPole's derived masses
     control: Any = "auto"
     if arm == "no_switch":
         control = EpisodeControl.default(THRESHOLD)

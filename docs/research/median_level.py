@@ -28,28 +28,37 @@ from sb3_qigmn import QIGMN
 from sb3_qigmn.episode_control import EpisodeControl, EpisodeEvent, is_auto
 
 
-class MedianLevelControl(EpisodeControl):
-    """:class:`EpisodeControl` whose search level is the median of the unkept returns."""
-
-    keep_at_level = False
+class _CountingControl(EpisodeControl):
+    """:class:`EpisodeControl` that lists the returns judged (those :meth:`_counts` takes; by default the unkept
+    ones), started afresh at the unreached switch, as the product's search level is."""
 
     def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
         super().__init__(*args, **kwargs)
-        self._unkept: list[float] = []
+        self._counted: list[float] = []
+        self._switched = False
+
+    def _counts(self) -> bool:
+        return not self.frozen
 
     def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
-        if not self.frozen:
-            self._unkept.extend(float(r) for r in returns)
+        if self._counts():
+            self._counted.extend(float(r) for r in returns)
         return super().end_episodes(returns)
 
     def give_up_unreached(self, max_reward: float) -> EpisodeEvent | None:
         event = super().give_up_unreached(max_reward)
         if event is not None:
-            self._unkept = []
+            self._switched, self._counted = True, []
         return event
 
+
+class MedianLevelControl(_CountingControl):
+    """:class:`EpisodeControl` whose search level is the median of the unkept returns."""
+
+    keep_at_level = False
+
     def _level(self) -> float:
-        return float(np.median(self._unkept)) if self._unkept else -math.inf
+        return float(np.median(self._counted)) if self._counted else -math.inf
 
     def _adaptive_floor(self) -> float:
         n = len(self._spell)
@@ -87,31 +96,20 @@ MedianLevelQIGMN = _with_control(MedianLevelControl)
 MedianKeepQIGMN = _with_control(MedianKeepControl)
 
 
-class FencedSpanControl(EpisodeControl):
+class FencedSpanControl(_CountingControl):
     """:class:`EpisodeControl` whose span, on the adaptive threshold without a return ceiling, reads its worst
     return no lower than Tukey's far-out fence ``Q1 - 3 * IQR`` of the returns judged (since the unreached
     switch): one wild return (a lander spinning for 1,000 steps) no longer sets the span for good."""
 
-    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
-        super().__init__(*args, **kwargs)
-        self._all: list[float] = []
-
-    def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
-        self._all.extend(float(r) for r in returns)
-        return super().end_episodes(returns)
-
-    def give_up_unreached(self, max_reward: float) -> EpisodeEvent | None:
-        event = super().give_up_unreached(max_reward)
-        if event is not None:
-            self._all = []
-        return event
+    def _counts(self) -> bool:
+        return True  # every return judged, kept or not: the span reads them all
 
     def _span_allowance(self) -> float:
-        if self.freeze_threshold is not None or self.return_ceiling is not None or len(self._all) < 4:
+        if self.freeze_threshold is not None or self.return_ceiling is not None or len(self._counted) < 4:
             return super()._span_allowance()
         if self.span_tolerance is None or not self._best > self._worst:
             return 0.0
-        q1, q3 = np.percentile(self._all, [25, 75])
+        q1, q3 = np.percentile(self._counted, [25, 75])
         worst = max(self._worst, q1 - 3.0 * (q3 - q1))
         return self.span_tolerance * max(self._best - worst, 0.0)
 
@@ -119,34 +117,19 @@ class FencedSpanControl(EpisodeControl):
 FencedSpanQIGMN = _with_control(FencedSpanControl)
 
 
-class QuartileKeepControl(EpisodeControl):
+class QuartileKeepControl(_CountingControl):
     """:class:`EpisodeControl` that, after the unreached switch and without a return ceiling, keeps a try whose
     return reaches the upper quartile of the unkept returns (at least 4 of them), or the adaptive threshold,
     whichever is lower: where the published threshold is out of the search's reach (LunarLander), a model
     better than three tries in four is worth playing while it earns more than the search (the thaw's level)."""
 
-    def __init__(self, *args, **kwargs) -> None:  # noqa: ANN002, ANN003
-        super().__init__(*args, **kwargs)
-        self._unkept: list[float] = []
-        self._switched = False
-
-    def end_episodes(self, returns: Sequence[float]) -> list[EpisodeEvent]:
-        if not self.frozen and self._switched:
-            self._unkept.extend(float(r) for r in returns)
-        return super().end_episodes(returns)
-
-    def give_up_unreached(self, max_reward: float) -> EpisodeEvent | None:
-        event = super().give_up_unreached(max_reward)
-        if event is not None:
-            self._switched, self._unkept = True, []
-        return event
-
+    # The unkept returns are listed from the start, but read only after the switch, which starts them afresh.
     @property
     def threshold(self) -> float | None:
         threshold = super().threshold
-        if threshold is None or not self._switched or self.return_ceiling is not None or len(self._unkept) < 4:
+        if threshold is None or not self._switched or self.return_ceiling is not None or len(self._counted) < 4:
             return threshold
-        return min(threshold, float(np.percentile(self._unkept, 75)))
+        return min(threshold, float(np.percentile(self._counted, 75)))
 
 
 QuartileKeepQIGMN = _with_control(QuartileKeepControl)
