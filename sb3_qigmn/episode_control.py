@@ -89,7 +89,10 @@ class EpisodeControl:
         (LunarLander's 200 for random linear priors) keeps no model, so every episode is a fresh draw, and
         the training returns stay those of random linear policies. Not on a task that pays costs: there the
         same switch kept MountainCar's models a little below -110 for good and lost every solve (tuning.md,
-        "A published cost threshold that no whole try reaches"). Needs ``span_tolerance``. None: never.
+        "A published cost threshold that no whole try reaches"). But while every reward seen is <= 0, a
+        published threshold > 0 gives way at the first return judged: no return can reach it then
+        (CartPole with Sutton and Barto's reward, 0 a step and -1 at the fall, keeps the published 475;
+        tuning.md, "A threshold above zero on a task that pays costs"). Needs ``span_tolerance``. None: never.
     """
 
     # The best return reachable, when the algorithm can tell it from what the task publishes and pays (a
@@ -170,7 +173,8 @@ class EpisodeControl:
         publishes none, at the adaptive threshold; thaw when the returns played frozen fall a tenth of
         the returns' span below it; a new model after every unfrozen episode, and at once when a try on
         a task that pays costs has lost (``cut_lost_tries``); on a task that pays rewards > 0, the
-        adaptive threshold once 20 returns have missed a published one (``unreached_episodes``).
+        adaptive threshold once 20 returns have missed a published one, and on a task that has paid
+        costs only, at once when the published one is > 0 (``unreached_episodes``).
         Nothing in it is per task.
         """
         return cls(
@@ -219,19 +223,25 @@ class EpisodeControl:
 
         :param max_reward: the largest raw reward seen so far (-inf before any)
         """
-        if self.unreached_episodes is None or self.freeze_threshold is None or max_reward <= 0.0:
+        if self.unreached_episodes is None or self.freeze_threshold is None:
             return None
-        if self._best >= self.freeze_threshold:  # a return reached it (the best of all judged so far)
-            return None
-        if self._judged < self.unreached_episodes:
-            return None
-        missed = self.freeze_threshold
+        if max_reward <= 0.0:
+            # Costs only so far: no return exceeds 0, so a threshold > 0 is out of reach from the first
+            # return judged, without waiting for 20 (CartPole with Sutton and Barto's reward, 0 a step and
+            # -1 at the fall, keeps the published 475). A threshold <= 0 stays (MountainCar, above).
+            if self.freeze_threshold <= 0.0 or self._judged < 1:
+                return None
+            reason = f"the published threshold {self.freeze_threshold:.1f} is above any return of rewards <= 0"
+        elif self._best >= self.freeze_threshold or self._judged < self.unreached_episodes:
+            return None  # reached once (the best of all judged so far), or not yet judged often enough
+        else:
+            reason = f"no return of {self._judged} reached the published threshold {self.freeze_threshold:.1f}"
         self.freeze_threshold = None
         self.frozen, self._spell = False, []
         self._returns.clear()
         self._best, self._worst = -math.inf, math.inf
         self._search_sum, self._search_n = 0.0, 0
-        return EpisodeEvent("adaptive", f"no return of {self._judged} reached the published threshold {missed:.1f}")
+        return EpisodeEvent("adaptive", reason)
 
     def cut_try(self, try_return: float, max_reward: float) -> EpisodeEvent | None:
         """A ``"restart"`` event when the try under way has lost (``cut_lost_tries``), else None.

@@ -549,6 +549,32 @@ def test_a_task_that_pays_costs_keeps_its_threshold() -> None:
     assert control.give_up_unreached(0.5) is not None  # a reward > 0 seen: it does
 
 
+def test_a_threshold_above_zero_on_a_task_that_pays_costs_gives_way_at_the_first_return() -> None:
+    """Costs only so far (CartPole with Sutton and Barto's reward: 0 a step, -1 at the fall): every return
+    is <= 0, so the published 475 is out of reach at once, not after ``unreached_episodes`` returns."""
+    control = EpisodeControl(475.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=20)
+    assert control.give_up_unreached(-math.inf) is None  # nothing judged yet
+    control.end_episodes([-1.0])
+    event = control.give_up_unreached(0.0)  # the largest reward seen is 0 (the steps before the fall)
+    assert event == EpisodeEvent("adaptive", "the published threshold 475.0 is above any return of rewards <= 0")
+    assert control.freeze_threshold is None and not control.has_span  # the first return is forgotten
+    # By hand, afresh: -1 (no span), then 0 >= 0 - 0.1 * (0 - -1) = -0.1: kept.
+    assert _one_at_a_time(control, [-1.0, 0.0]) == [["restart"], ["frozen"]]
+    assert control.threshold == pytest.approx(-0.1)
+
+
+def test_a_threshold_of_zero_or_below_on_a_task_that_pays_costs_stays() -> None:
+    for threshold in (0.0, -100.0):
+        control = EpisodeControl(
+            threshold, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=1
+        )
+        _one_at_a_time(control, [-500.0] * 3)
+        assert control.give_up_unreached(0.0) is None and control.freeze_threshold == threshold
+    control = EpisodeControl(475.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=20)
+    control.end_episodes([-1.0])
+    assert control.give_up_unreached(-1.0) is not None  # a reward of -1 the largest seen: costs only too
+
+
 def test_the_search_level_is_counted_afresh_at_the_switch() -> None:
     control = _unreached()
     _one_at_a_time(control, [-1000.0] * 3)

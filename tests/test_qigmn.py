@@ -556,6 +556,22 @@ def test_a_published_threshold_no_episode_reaches_gives_way_on_a_paying_task(cap
     assert message in capsys.readouterr().out
 
 
+def test_a_published_threshold_above_zero_gives_way_at_once_on_a_task_that_pays_costs(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    """CartPole-v1 with Sutton and Barto's reward (0 a step, -1 at the fall) keeps the published 475, which
+    no return of rewards <= 0 reaches: the defaults take the adaptive threshold after the first episode."""
+    model = QIGMN(gym.make("CartPole-v1", sutton_barto_reward=True), seed=0, verbose=2)
+    model.learn(600)
+    assert model.episode_control.freeze_threshold is None
+    first = model.ep_info_buffer[0]
+    assert first["r"] == -1.0  # the first episode fell (a random linear prior does not hold 600 steps)
+    message = (
+        f"QIGMN: adaptive at step {first['l']} (the published threshold 475.0 is above any return of rewards <= 0)"
+    )
+    assert message in capsys.readouterr().out
+
+
 def test_a_published_threshold_no_episode_reaches_stays_on_a_task_that_pays_costs() -> None:
     model = QIGMN(_cost_task(), seed=0)  # threshold -5, every episode -20 (the goal is never reached)
     model.learn(30 * 20)
