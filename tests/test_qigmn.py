@@ -1632,6 +1632,48 @@ def test_an_unbounded_dim_outside_the_band_is_read_in_its_own_units() -> None:
     np.testing.assert_allclose(model._observation_ranges()[1], 0.002)
 
 
+class _WideBounded(gym.Env):
+    """Dim 0 in [-1, 1], dim 1 in [0, 500] (a step count), dim 2 in [-30, 30] (a range of 60: not wide),
+    dim 3 unbounded."""
+
+    observation_space = spaces.Box(
+        np.array([-1.0, 0.0, -30.0, -np.inf]), np.array([1.0, 500.0, 30.0, np.inf]), dtype=np.float64
+    )
+    action_space = spaces.Discrete(2)
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        return np.zeros(4), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        return np.zeros(4), 0.0, True, False, {}
+
+
+def test_the_prior_reads_a_wide_dim_as_spanning_the_assumed_range_on_the_raw_map() -> None:
+    """Against the numbers: range 500 > 2 * 30 is read as spanning 2 (its column times 2 / 500); ranges 2 and
+    60 (not above the band) and the unbounded dim keep their draws; the first model's prior is the same draw
+    as a model told by ``obs_range`` that no dim is wide, with that one column scaled."""
+    model = QIGMN(_WideBounded(), seed=0)
+    assert model.prior.centre is None  # the raw map
+    np.testing.assert_allclose(model._in_state_units(np.ones((2, 4))), [[1.0, 2.0 / 500.0, 1.0, 1.0]] * 2)
+    narrow = QIGMN(_WideBounded(), seed=0, obs_range=[2.0, 50.0, 60.0, 2.0])
+    np.testing.assert_array_equal(model.prior_weights_[:, [0, 2, 3]], narrow.prior_weights_[:, [0, 2, 3]])
+    np.testing.assert_allclose(model.prior_weights_[:, 1], narrow.prior_weights_[:, 1] * (2.0 / 500.0), rtol=1e-15)
+    # On the scaled map the draw reads (s - centre) / half already: no second scaling.
+    model.prior.centre = np.zeros(4)
+    np.testing.assert_array_equal(model._in_state_units(np.ones((2, 4))), np.ones((2, 4)))
+
+
+def test_the_defaults_learn_cartpole_with_the_step_count_in_the_observation() -> None:
+    """gymnasium's TimeAwareObservation appends the step count (range 500). Without the wide-dims rule
+    ``W_t * t`` decided every action after a few steps and no model held the pole (0 of 12 tuning seeds
+    solved in 300 episodes, first-100 mean 16); with it the first 10,000 steps reach a 500 return."""
+    from gymnasium.wrappers import TimeAwareObservation
+
+    model = QIGMN(TimeAwareObservation(gym.make("CartPole-v1")), seed=0).learn(10_000)
+    assert max(info["r"] for info in model.ep_info_buffer) >= 475.0 and model.frozen_
+
+
 def test_the_states_units_are_left_alone_on_bounded_tasks_and_saved(tmp_path: Path) -> None:
     model = QIGMN("CartPole-v1", seed=0).learn(600)
     assert not model._unbounded_ranges()[1].any()  # CartPole's velocities stay inside the band

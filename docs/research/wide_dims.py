@@ -1,0 +1,120 @@
+"""Experiment (research record): the prior reads a dim whose range is far wider than the others' in units of
+``unbounded_range``; adopted in ``QIGMN._in_state_units``.
+
+The defaults' prior ``W . s`` reads the raw state, with every weight drawn at the same scale, so a dim whose
+values run far wider than the others' decides the greedy action alone. ``TimeAwareObservation`` appends the
+step count, a bounded dim of range 500 on CartPole-v1: ``W_t * t`` outweighs the pole's angle after a few steps,
+every model pushes one way, and the pole falls at once. The rule scales the prior's column of a dim whose
+range (``obs_range``, else ``high - low``, else the unbounded range) exceeds ``unbounded_range * UNITS_BAND``
+(60; the band of the units rule for small dims, mirrored) by ``unbounded_range / range``, on the raw map only
+(the scaled map reads every bounded dim on [-1, 1] already). No suite task has such a dim (the widest:
+Acrobot's second velocity, 18 pi = 56.5), so every suite run is as before by construction. The arms:
+``defaults`` (the package; with the rule since it was adopted) and ``no_wide`` (``NoWideDimsQIGMN``: the
+package without the rule, as before it).
+
+    python docs/research/wide_dims.py --env sb3_qigmn_research/TimeAwareCartPole-v1 --seeds 2968-2979
+
+runs both arms (``defaults``, ``no_wide``), 300 episodes each, and prints one JSON line per run and a summary per
+arm (solved at the task's published threshold by Gym's 100-episode criterion, first-100 and last-100 means).
+The time-aware tasks are registered here as ``sb3_qigmn_research/TimeAwareCartPole-v1`` and
+``sb3_qigmn_research/TimeAwareAcrobot-v1``; any registered id runs too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.wrappers import TimeAwareObservation
+
+from sb3_qigmn import QIGMN
+
+
+def _time_aware(base: str) -> Any:
+    def make(**kwargs: Any) -> gym.Env:
+        return TimeAwareObservation(gym.make(base, **kwargs))
+
+    return make
+
+
+for _base, _name in (("CartPole-v1", "TimeAwareCartPole-v1"), ("Acrobot-v1", "TimeAwareAcrobot-v1")):
+    _id = f"sb3_qigmn_research/{_name}"
+    if _id not in gym.registry:
+        _spec = gym.spec(_base)
+        gym.register(
+            _id,
+            entry_point=_time_aware(_base),
+            max_episode_steps=None,  # the base's TimeLimit is inside
+            reward_threshold=_spec.reward_threshold,
+        )
+
+
+class NoWideDimsQIGMN(QIGMN):
+    """The defaults without the wide-dims rule: only the unbounded dims' own units, as before it."""
+
+    def _in_state_units(self, weights: np.ndarray) -> np.ndarray:
+        ranges, own = self._unbounded_ranges()
+        if not own.any():
+            return weights
+        return weights * np.where(own, self.unbounded_range / ranges, 1.0)[None, :]
+
+
+def run(job: tuple[str, str, int]) -> dict[str, Any]:
+    env_id, arm, seed = job
+    import torch
+    from several_envs import EndedReturns
+
+    from sb3_qigmn.evaluation import episodes_before_solve
+
+    torch.set_num_threads(1)
+    env = gym.make(env_id)
+    threshold = env.spec.reward_threshold
+    model = (NoWideDimsQIGMN if arm == "no_wide" else QIGMN)(env, seed=seed)
+    recorder = EndedReturns(300)
+    model.learn(1_000_000, callback=recorder)
+    r = np.array(recorder.returns[:300])
+    return {
+        "env": env_id,
+        "arm": arm,
+        "seed": seed,
+        "solved": None if threshold is None else episodes_before_solve(r, threshold),
+        "first100": round(float(r[:100].mean()), 1),
+        "last100": round(float(r[-100:].mean()), 1),
+    }
+
+
+def main() -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from episodes_to_solve import parse_seeds
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env", default="sb3_qigmn_research/TimeAwareCartPole-v1")
+    parser.add_argument("--seeds", nargs="+", default=["2968-2979"])
+    parser.add_argument("--arms", nargs="+", default=["defaults", "no_wide"], choices=["defaults", "no_wide"])
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    jobs = [(args.env, arm, seed) for arm in args.arms for seed in parse_seeds(args.seeds)]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run, jobs))
+    for row in rows:
+        print(json.dumps(row), flush=True)
+    for arm in args.arms:
+        mine = [r for r in rows if r["arm"] == arm]
+        solved = [r for r in mine if r["solved"] is not None]
+        print(
+            f"{args.env} {arm}: solved {len(solved)}/{len(mine)}, "
+            f"first-100 {statistics.mean(r['first100'] for r in mine):.1f}, "
+            f"last-100 {statistics.mean(r['last100'] for r in mine):.1f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
