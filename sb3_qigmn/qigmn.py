@@ -42,9 +42,9 @@ DEFAULT_PRIOR: dict[str, Any] = {"scale": 10.0, "flat_episodes": 10}
 # move by 0.1-0.2 in one step at a push force of 6-10, so their spread never falls below 2 / 30 and the rule
 # leaves every run there as it was; the same task in units of a thousandth or a hundredth is far below it.
 UNITS_BAND = 30.0
-# The mirror for wide dims: on the raw map the prior reads a dim whose range exceeds unbounded_range *
-# UNITS_BAND (60) as spanning unbounded_range (QIGMN._in_state_units). No suite task has one (the widest is
-# Acrobot's second velocity, 18 pi = 56.5), so the rule leaves every suite and zoo run as it was.
+# The mirror for wide dims: on the raw map the prior reads a dim whose range exceeds UNITS_BAND times the
+# median range of the dims as spanning that median (QIGMN._in_state_units). No suite task has one (the widest
+# against its median: Acrobot's second velocity, 18 pi = 56.5 against 2), so every suite and zoo run is as it was.
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
 _IGMN_KWARGS_SET_BY_QIGMN = {
@@ -403,15 +403,19 @@ class QIGMN(StackAlgorithm):
         """The prior's weights for the states' units: the column of an unbounded dim read in its own units
         (:meth:`_unbounded_ranges`) times ``unbounded_range / range``, so the prior weighs that dim as it
         would a dim of the spread the defaults assume; on the raw map, the column of a dim whose range
-        (:meth:`_observation_ranges`) exceeds ``unbounded_range * UNITS_BAND`` likewise. Every other column
-        is left as drawn, bit for bit.
+        (:meth:`_observation_ranges`) exceeds ``UNITS_BAND`` times the median range of the dims times
+        ``median / range``, so the prior weighs it as a dim of the median range. Every other column is left
+        as drawn, bit for bit.
 
-        Why the wide dims: every weight is drawn at one scale, so a dim whose values run far wider than the
-        others' decides the greedy action alone. CartPole-v1 under gymnasium's ``TimeAwareObservation``
+        Why the wide dims: every weight is drawn at one scale, so one dim whose values run far wider than
+        the others' decides the greedy action alone. CartPole-v1 under gymnasium's ``TimeAwareObservation``
         (the step count appended, a dim of range 500) solved 0 of 12 tuning seeds (first-100 mean 16.0:
         ``W_t * t`` outweighs the pole after a few steps, so each model pushes one way), and 11 of 12 with
-        the rule (427.7); Acrobot-v1 so, 1/12 and 12/12 (docs/research/tuning.md, "Wide dims"). The scaled
-        map reads every bounded dim on [-1, 1] already.
+        the rule (427.7); Acrobot-v1 so, 1/12 and 12/12 (docs/research/tuning.md, "Wide dims"). Against
+        the median, not an absolute range: dims declared alike wide (a placeholder ``Box(-1e6, 1e6)``)
+        keep their draws, whose greedy action a common factor would not change but whose weight against
+        the learned Q it would (an absolute bar cost CartPole so declared 4/12 solved, down to 1/12). The
+        scaled map reads every bounded dim on [-1, 1] already.
 
         :param weights: array of shape (n_actions, state_dim)
         """
@@ -419,8 +423,8 @@ class QIGMN(StackAlgorithm):
         factors = np.where(own, self.unbounded_range / ranges, 1.0)
         if self.prior is not None and self.prior.centre is None:  # the raw map
             widths = self._observation_ranges()
-            wide = widths > self.unbounded_range * UNITS_BAND
-            factors = np.where(wide, self.unbounded_range / widths, factors)
+            median = float(np.median(widths))
+            factors = np.where(widths > UNITS_BAND * median, median / widths, factors)
         if np.all(factors == 1.0):
             return weights
         return weights * factors[None, :]

@@ -1633,11 +1633,10 @@ def test_an_unbounded_dim_outside_the_band_is_read_in_its_own_units() -> None:
 
 
 class _WideBounded(gym.Env):
-    """Dim 0 in [-1, 1], dim 1 in [0, 500] (a step count), dim 2 in [-30, 30] (a range of 60: not wide),
-    dim 3 unbounded."""
+    """Dim 0 in [-1, 1], dim 1 in [0, 500] (a step count), dim 2 in [-10, 10], dim 3 unbounded (read as 2)."""
 
     observation_space = spaces.Box(
-        np.array([-1.0, 0.0, -30.0, -np.inf]), np.array([1.0, 500.0, 30.0, np.inf]), dtype=np.float64
+        np.array([-1.0, 0.0, -10.0, -np.inf]), np.array([1.0, 500.0, 10.0, np.inf]), dtype=np.float64
     )
     action_space = spaces.Discrete(2)
 
@@ -1649,19 +1648,28 @@ class _WideBounded(gym.Env):
         return np.zeros(4), 0.0, True, False, {}
 
 
-def test_the_prior_reads_a_wide_dim_as_spanning_the_assumed_range_on_the_raw_map() -> None:
-    """Against the numbers: range 500 > 2 * 30 is read as spanning 2 (its column times 2 / 500); ranges 2 and
-    60 (not above the band) and the unbounded dim keep their draws; the first model's prior is the same draw
-    as a model told by ``obs_range`` that no dim is wide, with that one column scaled."""
+def test_the_prior_reads_a_wide_dim_as_spanning_the_median_range_on_the_raw_map() -> None:
+    """Against the numbers: ranges 2, 500, 20 and 2 have the median 11, and 500 > 30 * 11 is read as spanning
+    11 (its column times 11 / 500); 20 is not above the band. The first model's prior is the same draw as a
+    model told by ``obs_range`` that no dim is wide, with that one column scaled."""
     model = QIGMN(_WideBounded(), seed=0)
     assert model.prior.centre is None  # the raw map
-    np.testing.assert_allclose(model._in_state_units(np.ones((2, 4))), [[1.0, 2.0 / 500.0, 1.0, 1.0]] * 2)
-    narrow = QIGMN(_WideBounded(), seed=0, obs_range=[2.0, 50.0, 60.0, 2.0])
+    np.testing.assert_allclose(model._in_state_units(np.ones((2, 4))), [[1.0, 11.0 / 500.0, 1.0, 1.0]] * 2)
+    narrow = QIGMN(_WideBounded(), seed=0, obs_range=[2.0, 50.0, 20.0, 2.0])
     np.testing.assert_array_equal(model.prior_weights_[:, [0, 2, 3]], narrow.prior_weights_[:, [0, 2, 3]])
-    np.testing.assert_allclose(model.prior_weights_[:, 1], narrow.prior_weights_[:, 1] * (2.0 / 500.0), rtol=1e-15)
+    np.testing.assert_allclose(model.prior_weights_[:, 1], narrow.prior_weights_[:, 1] * (11.0 / 500.0), rtol=1e-15)
     # On the scaled map the draw reads (s - centre) / half already: no second scaling.
     model.prior.centre = np.zeros(4)
     np.testing.assert_array_equal(model._in_state_units(np.ones((2, 4))), np.ones((2, 4)))
+
+
+def test_dims_declared_alike_wide_keep_their_draws() -> None:
+    """Every dim in Box(-1e6, 1e6): none is wide against the median, so the prior is the raw draw, the same
+    as with every range declared 2 by ``obs_range``."""
+    env = SpaceEnv(spaces.Box(-1e6, 1e6, (3,), np.float64), spaces.Discrete(2))
+    model, narrow = QIGMN(env, seed=0), QIGMN(env, seed=0, obs_range=[2.0] * 3)
+    np.testing.assert_array_equal(model._in_state_units(np.ones((2, 3))), np.ones((2, 3)))
+    np.testing.assert_array_equal(model.prior_weights_, narrow.prior_weights_)
 
 
 def test_the_defaults_learn_cartpole_with_the_step_count_in_the_observation() -> None:
