@@ -20,7 +20,9 @@ is as before by construction. The arms: ``defaults`` (the package; with the rule
 runs both arms (``defaults``, ``no_wide``), 300 episodes each, and prints one JSON line per run and a summary per
 arm (solved at the task's published threshold by Gym's 100-episode criterion, first-100 and last-100 means).
 The time-aware tasks are registered here as ``sb3_qigmn_research/TimeAware<base>`` for CartPole-v1,
-Acrobot-v1, MountainCar-v0 and LunarLander-v3; any registered id runs too.
+Acrobot-v1, MountainCar-v0 and LunarLander-v3, ``sb3_qigmn_research/BoxMillionCartPole-v1`` (every dim declared
+in ``Box(-1e6, 1e6)``) and ``sb3_qigmn_research/FrameStackCartPole-v1`` (the last 4 observations, flattened);
+any registered id runs too.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.wrappers import TimeAwareObservation
+from gymnasium.wrappers import FlattenObservation, FrameStackObservation, TimeAwareObservation
 
 from sb3_qigmn import QIGMN
 
@@ -91,6 +93,21 @@ for _base, _name, _bound in (
     if _id not in gym.registry:
         _spec = gym.spec(_base)
         gym.register(_id, entry_point=_declared(_base, _bound), reward_threshold=_spec.reward_threshold)
+
+
+def _frame_stack(base: str, n: int) -> Any:
+    def make(**kwargs: Any) -> gym.Env:
+        return FlattenObservation(FrameStackObservation(gym.make(base, **kwargs), n))
+
+    return make
+
+
+if "sb3_qigmn_research/FrameStackCartPole-v1" not in gym.registry:  # the last 4 observations, flattened (16 dims)
+    gym.register(
+        "sb3_qigmn_research/FrameStackCartPole-v1",
+        entry_point=_frame_stack("CartPole-v1", 4),
+        reward_threshold=gym.spec("CartPole-v1").reward_threshold,
+    )
 
 
 class NoWideDimsQIGMN(QIGMN):
