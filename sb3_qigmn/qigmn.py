@@ -137,7 +137,9 @@ class QIGMN(StackAlgorithm):
         each new model's are multiplied by it. ``"auto"``: the largest reward magnitude seen so far (1 until
         a reward other than 0 is seen), so that the same task in other reward units (every reward times c)
         plays the same episodes, as ``q_init``, ``q_clip`` and the episode control already do; on a task
-        whose rewards reach 1 in magnitude and no more (CartPole, Acrobot, MountainCar) it is 1.
+        whose rewards reach 1 in magnitude and no more (CartPole, Acrobot, MountainCar) it is 1. Under
+        ``VecNormalize(norm_reward=True)`` the "auto" unit and return bounds are in the normalized units the
+        Q-learning learns (the raw ones divided as VecNormalize divides the rewards now).
     :param igmn_kwargs: further :class:`~sb3_qigmn.IGMN` options (``missing_covariance``, default here
         ``"keep"``; ``min_shrink``, ``variance_floor``, ``v_min``/``sp_min``). Keys that QIGMN derives
         from its own arguments raise a ValueError.
@@ -360,7 +362,27 @@ class QIGMN(StackAlgorithm):
         if low > high:
             return None
         horizon = 1.0 / (1.0 - self.gamma) if self.gamma < 1.0 else float(self.buffer_size)  # gamma 1: the stack
-        return min(0.0, low) * horizon, max(0.0, high) * horizon
+        factor = self._learned_reward_factor()  # x * 1.0 is x: without VecNormalize the bounds are as before
+        return min(0.0, low) * horizon * factor, max(0.0, high) * horizon * factor
+
+    def _learned_reward_factor(self) -> float:
+        """What the rewards that the Q-learning learns are the raw ones times: ``1 / sqrt(var + epsilon)`` of
+        ``VecNormalize``'s running return statistics now with ``norm_reward``, else 1.
+
+        Why: the return bounds (``q_init``, ``q_clip`` "auto") and the reward unit (``reward_scale="auto"``)
+        are read from the raw rewards seen and put in the learned units at their use. From the normalized
+        rewards seen they held the first steps' large values, taken before the running std grew, so each
+        new model was optimistic and its prior weighed far more than the learned Q. CartPole-v1 under
+        ``VecNormalize(norm_obs=False, norm_reward=True)``, fresh seeds 3040-3051: first-100 mean 401.3,
+        and 427.7 with the factor, the figure without VecNormalize, seed for seed (a change of reward units
+        plays the same episodes); Acrobot-v1 -147.3 and -152.1 against -152.9 (docs/research/tuning.md,
+        "Normalized rewards"). Within a model's life the factor moves with the statistics, as the rewards
+        VecNormalize hands over do.
+        """
+        norm = self._vec_normalize_env
+        if norm is None or not norm.norm_reward:
+            return 1.0
+        return 1.0 / float(np.sqrt(norm.ret_rms.var + norm.epsilon))
 
     def _initial_q(self) -> float:
         """The Q-value a new model starts at: ``q_init``, or with "auto" the upper return bound (0 before any)."""
@@ -452,7 +474,8 @@ class QIGMN(StackAlgorithm):
         """The unit of the rewards (``reward_scale``) that a new model's prior draw and Q std are scaled by."""
         if not is_auto(self.reward_scale):
             return float(self.reward_scale)
-        return self._largest_reward if self._largest_reward > 0.0 else 1.0
+        largest = self._largest_reward if self._largest_reward > 0.0 else 1.0  # raw
+        return largest * self._learned_reward_factor()
 
     def _attach_placeholder(self) -> None:
         """Attach an estimator with the saved model's keys (zero prior weights, the last draw's centre), for
@@ -792,7 +815,7 @@ class QIGMN(StackAlgorithm):
             states = self._vec_normalize_env.normalize_obs(states)
             next_states = self._vec_normalize_env.normalize_obs(next_states)
             rewards = self._vec_normalize_env.normalize_reward(rewards)
-        self._observe_rewards(rewards)  # the rewards as learned (normalized with VecNormalize)
+        self._observe_rewards(stack.rewards)  # raw: _learned_reward_factor puts them in the learned units
         self._observe_states(states, next_states)  # the states' units, as the model reads them
         if self.separate_q_rate:
             self._set_q_rate()

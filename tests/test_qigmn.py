@@ -1511,6 +1511,23 @@ def test_the_defaults_play_the_same_episodes_in_any_reward_units(scale: float) -
     assert _episode_lengths(QIGMN(_cartpole_in_units(scale), seed=7, reward_scale=1.0), 25) != unit
 
 
+def test_the_defaults_play_the_same_episodes_under_normalized_rewards() -> None:
+    """VecNormalize(norm_obs=False, norm_reward=True) divides every reward by one running std, a change of
+    units: the return bounds and the reward unit follow it (``_learned_reward_factor``), so the episodes
+    are those without it. Before, with the bounds from the normalized rewards seen (the first steps' large
+    values) and the unit from the raw ones, they differed from the second episode on (seed 0: 156 steps
+    against 125)."""
+    plain = _episode_lengths(QIGMN(make_vec_env("CartPole-v1", n_envs=1, seed=0), seed=0), 10)
+    env = VecNormalize(make_vec_env("CartPole-v1", n_envs=1, seed=0), norm_obs=False, norm_reward=True)
+    model = QIGMN(env, seed=0)
+    assert _episode_lengths(model, 10) == plain
+    norm = model.get_vec_normalize_env()
+    factor = 1.0 / np.sqrt(norm.ret_rms.var + norm.epsilon)
+    assert factor < 0.5  # the running std has grown: the learned rewards are far from the raw ones
+    assert model._learned_reward_factor() == pytest.approx(factor, rel=1e-12)
+    assert model._return_bounds() == pytest.approx((0.0, 100.0 * factor), rel=1e-12)  # r in [1, 1], gamma 0.99
+
+
 def test_a_new_models_prior_is_drawn_in_the_units_of_the_largest_reward_seen() -> None:
     model = QIGMN(_cartpole_in_units(100.0), seed=0)
     first = model.prior_weights_.copy()  # before any reward: unit 1

@@ -1,0 +1,111 @@
+"""Probe (research record): the defaults under ``VecNormalize(norm_obs=False, norm_reward=True)``.
+
+rl-baselines3-zoo configs often normalize the rewards. The Q-learning then learns the normalized rewards, while
+the episode control, the lost-try cut and ``reward_scale="auto"`` read the raw ones. Before this probe the
+return bounds of ``q_init`` and ``q_clip`` "auto" came from the normalized rewards seen (which hold the first
+steps' large values, taken before VecNormalize's running std grew) and the reward unit of a new model's prior
+and Q std from the raw ones, so each model was optimistic and its prior weighed far more than the learned Q.
+Since, both are read from the raw rewards and put in the learned units at their use
+(``QIGMN._learned_reward_factor``). The arms: ``plain`` (one Monitor-wrapped env), ``norm_reward`` (the
+package under ``VecNormalize(norm_obs=False, norm_reward=True)``) and ``norm_reward_before``
+(``BeforeQIGMN``: the rule before it, under the same VecNormalize). One JSON line per run, then per arm the
+mean first-100 and last-100 training returns (raw, from Monitor) of 300 episodes and the solved count at the
+task's published threshold.
+
+    python docs/research/normalized_rewards.py --env Acrobot-v1 --seeds 3016-3027
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def _before_class() -> type:
+    import numpy as np
+
+    from sb3_qigmn import QIGMN
+
+    class BeforeQIGMN(QIGMN):
+        """The return bounds from the normalized rewards seen, the reward unit from the raw ones (as before)."""
+
+        def _learned_reward_factor(self) -> float:
+            return 1.0
+
+        def _observe_rewards(self, rewards: np.ndarray) -> None:
+            norm = self._vec_normalize_env
+            super()._observe_rewards(rewards if norm is None else norm.normalize_reward(rewards))
+
+    return BeforeQIGMN
+
+
+def run(job: tuple[str, str, int]) -> dict[str, Any]:
+    env_id, arm, seed = job
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from several_envs import EndedReturns
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_qigmn import QIGMN
+    from sb3_qigmn.evaluation import episodes_before_solve
+
+    torch.set_num_threads(1)
+    env = make_vec_env(env_id, n_envs=1, seed=seed)
+    if arm != "plain":
+        env = VecNormalize(env, norm_obs=False, norm_reward=True)
+    model = (_before_class() if arm == "norm_reward_before" else QIGMN)(env, seed=seed)
+    recorder = EndedReturns(300)
+    model.learn(1_000_000, callback=recorder)
+    r = np.array(recorder.returns[:300])
+    threshold = gym.spec(env_id).reward_threshold
+    return {
+        "env": env_id,
+        "arm": arm,
+        "seed": seed,
+        "solved": None if threshold is None else episodes_before_solve(r, threshold),
+        "first100": round(float(r[:100].mean()), 1),
+        "last100": round(float(r[-100:].mean()), 1),
+    }
+
+
+def main() -> None:
+    from episodes_to_solve import parse_seeds
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env", default="Acrobot-v1")
+    parser.add_argument("--seeds", nargs="+", default=["3016-3027"])
+    parser.add_argument(
+        "--arms",
+        nargs="+",
+        default=["plain", "norm_reward", "norm_reward_before"],
+        choices=["plain", "norm_reward", "norm_reward_before"],
+    )
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    jobs = [(args.env, arm, seed) for arm in args.arms for seed in parse_seeds(args.seeds)]
+    with ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run, jobs))
+    for row in rows:
+        print(json.dumps(row), flush=True)
+    for arm in args.arms:
+        mine = [r for r in rows if r["arm"] == arm]
+        solved = [r for r in mine if r["solved"] is not None]
+        print(
+            f"{args.env} {arm}: solved {len(solved)}/{len(mine)}, "
+            f"first-100 {statistics.mean(r['first100'] for r in mine):.1f}, "
+            f"last-100 {statistics.mean(r['last100'] for r in mine):.1f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
