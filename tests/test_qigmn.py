@@ -1616,13 +1616,13 @@ def test_the_defaults_play_the_same_episodes_in_any_smaller_observation_units() 
     assert max(rule) > 2 * max(absolute)
 
 
-class _HalfBounded(gym.Env):
-    """Dim 0 bounded in [-1, 1]; dims 1-3 unbounded."""
+class _ZeroBox(gym.Env):
+    """Observes zeros in ``Box(low, high)`` (4 dims); every episode ends at its first step."""
 
-    observation_space = spaces.Box(
-        np.array([-1.0, -np.inf, -np.inf, -np.inf]), np.array([1.0, np.inf, np.inf, np.inf]), dtype=np.float64
-    )
     action_space = spaces.Discrete(2)
+
+    def __init__(self, low: list[float], high: list[float]) -> None:
+        self.observation_space = spaces.Box(np.array(low), np.array(high), dtype=np.float64)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
@@ -1632,10 +1632,15 @@ class _HalfBounded(gym.Env):
         return np.zeros(4), 0.0, True, False, {}
 
 
+def _half_bounded() -> _ZeroBox:
+    """Dim 0 bounded in [-1, 1]; dims 1-3 unbounded."""
+    return _ZeroBox([-1.0, -np.inf, -np.inf, -np.inf], [1.0, np.inf, np.inf, np.inf])
+
+
 def test_an_unbounded_dim_outside_the_band_is_read_in_its_own_units() -> None:
     """Against the numbers: a spread of 0.001 is below 2 / 30 (read in its own units); 1.0 and 500 are not
     (the default range 2), and the bounded dim keeps its bounds' range whatever its spread."""
-    model = QIGMN(_HalfBounded(), seed=0)
+    model = QIGMN(_half_bounded(), seed=0)
     states = np.array([[0.0, 0.0, 0.0, -200.0], [0.001, 0.001, 1.0, 300.0]])
     model._observe_states(states, states[::-1])
     ranges, own = model._unbounded_ranges()
@@ -1649,30 +1654,19 @@ def test_an_unbounded_dim_outside_the_band_is_read_in_its_own_units() -> None:
     np.testing.assert_allclose(model._observation_ranges()[1], 0.002)
 
 
-class _WideBounded(gym.Env):
+def _wide_bounded() -> _ZeroBox:
     """Dim 0 in [-1, 1], dim 1 in [0, 500] (a step count), dim 2 in [-10, 10], dim 3 unbounded (read as 2)."""
-
-    observation_space = spaces.Box(
-        np.array([-1.0, 0.0, -10.0, -np.inf]), np.array([1.0, 500.0, 10.0, np.inf]), dtype=np.float64
-    )
-    action_space = spaces.Discrete(2)
-
-    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
-        return np.zeros(4), {}
-
-    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
-        return np.zeros(4), 0.0, True, False, {}
+    return _ZeroBox([-1.0, 0.0, -10.0, -np.inf], [1.0, 500.0, 10.0, np.inf])
 
 
 def test_the_prior_reads_a_wide_dim_as_spanning_the_median_range_on_the_raw_map() -> None:
     """Against the numbers: ranges 2, 500, 20 and 2 have the median 11, and 500 > 30 * 11 is read as spanning
     11 (its column times 11 / 500); 20 is not above the band. The first model's prior is the same draw as a
     model told by ``obs_range`` that no dim is wide, with that one column scaled."""
-    model = QIGMN(_WideBounded(), seed=0)
+    model = QIGMN(_wide_bounded(), seed=0)
     assert model.prior.centre is None  # the raw map
     np.testing.assert_allclose(model._in_state_units(np.ones((2, 4))), [[1.0, 11.0 / 500.0, 1.0, 1.0]] * 2)
-    narrow = QIGMN(_WideBounded(), seed=0, obs_range=[2.0, 50.0, 20.0, 2.0])
+    narrow = QIGMN(_wide_bounded(), seed=0, obs_range=[2.0, 50.0, 20.0, 2.0])
     np.testing.assert_array_equal(model.prior_weights_[:, [0, 2, 3]], narrow.prior_weights_[:, [0, 2, 3]])
     np.testing.assert_allclose(model.prior_weights_[:, 1], narrow.prior_weights_[:, 1] * (11.0 / 500.0), rtol=1e-15)
     # On the scaled map the draw reads (s - centre) / half already: no second scaling.

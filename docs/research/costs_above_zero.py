@@ -27,10 +27,8 @@ Run it with ``PYTHONPATH=<worktree>`` to measure another version of the package.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -118,6 +116,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
 
 def main() -> None:
     from episodes_to_solve import parse_seeds
+    from several_envs import run_arms
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", default="sb", choices=["sb", "sb_v0", "sb_short", "sb_push", "fl", "fl_det", "taxi"])
@@ -126,10 +125,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     jobs = [(args.task, arm, seed) for arm in args.arms for seed in parse_seeds(args.seeds)]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run, jobs))
-    for row in rows:
-        print(json.dumps(row), flush=True)
+    rows = run_arms(run, jobs, args.workers)
     for arm in args.arms:
         mine = [r for r in rows if r["arm"] == arm]
         print(

@@ -18,10 +18,7 @@ task's published threshold.
 from __future__ import annotations
 
 import argparse
-import json
-import statistics
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +77,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
 
 def main() -> None:
     from episodes_to_solve import parse_seeds
+    from several_envs import print_arm_summaries, run_arms
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env", default="Acrobot-v1")
@@ -93,18 +91,8 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     jobs = [(args.env, arm, seed) for arm in args.arms for seed in parse_seeds(args.seeds)]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run, jobs))
-    for row in rows:
-        print(json.dumps(row), flush=True)
-    for arm in args.arms:
-        mine = [r for r in rows if r["arm"] == arm]
-        solved = [r for r in mine if r["solved"] is not None]
-        print(
-            f"{args.env} {arm}: solved {len(solved)}/{len(mine)}, "
-            f"first-100 {statistics.mean(r['first100'] for r in mine):.1f}, "
-            f"last-100 {statistics.mean(r['last100'] for r in mine):.1f}"
-        )
+    rows = run_arms(run, jobs, args.workers)
+    print_arm_summaries(rows, args.arms, args.env)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,24 @@ class EndedReturns(BaseCallback):
     def _on_step(self) -> bool:
         self.returns += [float(i["episode"]["r"]) for i in self.locals["infos"] if "episode" in i]
         return len(self.returns) < self.n
+
+
+def run_arms(run: Callable[[Any], dict[str, Any]], jobs: list[Any], workers: int) -> list[dict[str, Any]]:
+    """The probes' pool: each job through ``run`` in ``workers`` processes, one JSON line per row in job order."""
+    with ProcessPoolExecutor(workers) as pool:
+        rows = list(pool.map(run, jobs))
+    for row in rows:
+        print(json.dumps(row), flush=True)
+    return rows
+
+
+def print_arm_summaries(rows: list[dict[str, Any]], arms: list[str], label: str) -> None:
+    """Per arm: the runs solved (``solved`` not None) and the mean ``first100`` and ``last100`` of its rows."""
+    for arm in arms:
+        mine = [r for r in rows if r["arm"] == arm]
+        solved = [r for r in mine if r["solved"] is not None]
+        first, last = np.mean([r["first100"] for r in mine]), np.mean([r["last100"] for r in mine])
+        print(f"{label} {arm}: solved {len(solved)}/{len(mine)}, first-100 {first:.1f}, last-100 {last:.1f}")
 
 
 def train_and_summarize(model: Any, threshold: float | None, episodes: int, steps: int) -> dict[str, Any]:
