@@ -47,31 +47,27 @@ def _before_class() -> type:
 def run(job: tuple[str, str, int]) -> dict[str, Any]:
     env_id, arm, seed = job
     import gymnasium as gym
-    import numpy as np
     import torch
-    from several_envs import EndedReturns
+    from several_envs import train_and_summarize
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
     from sb3_qigmn import QIGMN
-    from sb3_qigmn.evaluation import episodes_before_solve
 
     torch.set_num_threads(1)
     env = make_vec_env(env_id, n_envs=1, seed=seed)
     if arm != "plain":
         env = VecNormalize(env, norm_obs=False, norm_reward=True)
     model = (_before_class() if arm == "norm_reward_before" else QIGMN)(env, seed=seed)
-    recorder = EndedReturns(300)
-    model.learn(1_000_000, callback=recorder)
-    r = np.array(recorder.returns[:300])
-    threshold = gym.spec(env_id).reward_threshold
+    summary = train_and_summarize(model, gym.spec(env_id).reward_threshold, 300, 1_000_000)
+    first100, last100 = round(summary["first100"], 1), round(summary["last100"], 1)
     return {
         "env": env_id,
         "arm": arm,
         "seed": seed,
-        "solved": None if threshold is None else episodes_before_solve(r, threshold),
-        "first100": round(float(r[:100].mean()), 1),
-        "last100": round(float(r[-100:].mean()), 1),
+        "solved": summary["solved"],
+        "first100": first100,
+        "last100": last100,
     }
 
 

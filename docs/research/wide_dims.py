@@ -120,24 +120,21 @@ class NoWideDimsQIGMN(QIGMN):
 def run(job: tuple[str, str, int]) -> dict[str, Any]:
     env_id, arm, seed = job
     import torch
-    from several_envs import EndedReturns
-
-    from sb3_qigmn.evaluation import episodes_before_solve
+    from several_envs import train_and_summarize
 
     torch.set_num_threads(1)
     env = gym.make(env_id)
     threshold = env.spec.reward_threshold
     model = (NoWideDimsQIGMN if arm == "no_wide" else QIGMN)(env, seed=seed)
-    recorder = EndedReturns(300)
-    model.learn(1_000_000, callback=recorder)
-    r = np.array(recorder.returns[:300])
+    summary = train_and_summarize(model, threshold, 300, 1_000_000)
+    first100, last100 = round(summary["first100"], 1), round(summary["last100"], 1)
     return {
         "env": env_id,
         "arm": arm,
         "seed": seed,
-        "solved": None if threshold is None else episodes_before_solve(r, threshold),
-        "first100": round(float(r[:100].mean()), 1),
-        "last100": round(float(r[-100:].mean()), 1),
+        "solved": summary["solved"],
+        "first100": first100,
+        "last100": last100,
     }
 
 
