@@ -433,11 +433,11 @@ class QIGMN(StackAlgorithm):
         the others' decides the greedy action alone. CartPole-v1 under gymnasium's ``TimeAwareObservation``
         (the step count appended, a dim of range 500) solved 0 of 12 tuning seeds (first-100 mean 16.0:
         ``W_t * t`` outweighs the pole after a few steps, so each model pushes one way), and 11 of 12 with
-        the rule (427.7); Acrobot-v1 so, 1/12 and 12/12 (docs/research/tuning.md, "Wide dims"). Against
-        the median, not an absolute range: dims declared alike wide (a placeholder ``Box(-1e6, 1e6)``)
-        keep their draws, whose greedy action a common factor would not change but whose weight against
-        the learned Q it would (an absolute bar cost CartPole so declared 4/12 solved, down to 1/12). The
-        scaled map reads every bounded dim on [-1, 1] already.
+        the rule (427.7); Acrobot-v1 so, 1/12 and 12/12 (docs/research/tuning.md, "Wrapped observations,
+        and wide dims"). Against the median, not an absolute range: dims declared alike wide (a
+        placeholder ``Box(-1e6, 1e6)``) keep their draws, whose greedy action a common factor would not
+        change but whose weight against the learned Q it would (an absolute bar cost CartPole so declared
+        4/12 solved, down to 1/12). The scaled map reads every bounded dim on [-1, 1] already.
 
         :param weights: array of shape (n_actions, state_dim)
         """
