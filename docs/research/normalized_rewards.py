@@ -17,7 +17,6 @@ task's published threshold.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 from typing import Any
@@ -48,7 +47,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
     env_id, arm, seed = job
     import gymnasium as gym
     import torch
-    from several_envs import train_and_summarize
+    from several_envs import arm_row
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -59,36 +58,13 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
     if arm != "plain":
         env = VecNormalize(env, norm_obs=False, norm_reward=True)
     model = (_before_class() if arm == "norm_reward_before" else QIGMN)(env, seed=seed)
-    summary = train_and_summarize(model, gym.spec(env_id).reward_threshold, 300, 1_000_000)
-    first100, last100 = round(summary["first100"], 1), round(summary["last100"], 1)
-    return {
-        "env": env_id,
-        "arm": arm,
-        "seed": seed,
-        "solved": summary["solved"],
-        "first100": first100,
-        "last100": last100,
-    }
+    return arm_row(env_id, arm, seed, model, gym.spec(env_id).reward_threshold)
 
 
 def main() -> None:
-    from episodes_to_solve import parse_seeds
-    from several_envs import print_arm_summaries, run_arms
+    from several_envs import env_arms_main
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--env", default="Acrobot-v1")
-    parser.add_argument("--seeds", nargs="+", default=["3016-3027"])
-    parser.add_argument(
-        "--arms",
-        nargs="+",
-        default=["plain", "norm_reward", "norm_reward_before"],
-        choices=["plain", "norm_reward", "norm_reward_before"],
-    )
-    parser.add_argument("--workers", type=int, default=2)
-    args = parser.parse_args()
-    jobs = [(args.env, arm, seed) for arm in args.arms for seed in parse_seeds(args.seeds)]
-    rows = run_arms(run, jobs, args.workers)
-    print_arm_summaries(rows, args.arms, args.env)
+    env_arms_main(run, __doc__, "Acrobot-v1", "3016-3027", ["plain", "norm_reward", "norm_reward_before"])
 
 
 if __name__ == "__main__":

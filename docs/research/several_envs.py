@@ -82,6 +82,35 @@ def train_and_summarize(model: Any, threshold: float | None, episodes: int, step
     }
 
 
+def arm_row(env_id: str, arm: str, seed: int, model: Any, threshold: float | None) -> dict[str, Any]:
+    """Train ``model`` for 300 episodes (at most 10^6 steps): the probes' row, first/last-100 means to 0.1."""
+    summary = train_and_summarize(model, threshold, 300, 1_000_000)
+    first100, last100 = round(summary["first100"], 1), round(summary["last100"], 1)
+    return {
+        "env": env_id,
+        "arm": arm,
+        "seed": seed,
+        "solved": summary["solved"],
+        "first100": first100,
+        "last100": last100,
+    }
+
+
+def env_arms_main(run: Callable[[Any], dict[str, Any]], doc: str, env: str, seeds: str, arms: list[str]) -> None:
+    """The probes' command line: ``--env``, ``--seeds``, ``--arms`` (the first two as defaults), ``--workers``;
+    runs every (env, arm, seed) job and prints the rows and a summary per arm."""
+    from episodes_to_solve import parse_seeds
+
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    parser.add_argument("--env", default=env)
+    parser.add_argument("--seeds", nargs="+", default=[seeds])
+    parser.add_argument("--arms", nargs="+", default=arms, choices=arms)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    jobs = [(args.env, arm, seed) for arm in args.arms for seed in parse_seeds(args.seeds)]
+    print_arm_summaries(run_arms(run, jobs, args.workers), args.arms, args.env)
+
+
 def run(env_id: str, n_envs: int, seed: int, episodes: int = 300, model_class: str = "") -> dict[str, Any]:
     import importlib
 

@@ -27,7 +27,6 @@ any registered id runs too.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 from typing import Any
@@ -120,39 +119,21 @@ class NoWideDimsQIGMN(QIGMN):
 def run(job: tuple[str, str, int]) -> dict[str, Any]:
     env_id, arm, seed = job
     import torch
-    from several_envs import train_and_summarize
+    from several_envs import arm_row
 
     torch.set_num_threads(1)
     env = gym.make(env_id)
     threshold = env.spec.reward_threshold
     model = (NoWideDimsQIGMN if arm == "no_wide" else QIGMN)(env, seed=seed)
-    summary = train_and_summarize(model, threshold, 300, 1_000_000)
-    first100, last100 = round(summary["first100"], 1), round(summary["last100"], 1)
-    return {
-        "env": env_id,
-        "arm": arm,
-        "seed": seed,
-        "solved": summary["solved"],
-        "first100": first100,
-        "last100": last100,
-    }
+    return arm_row(env_id, arm, seed, model, threshold)
 
 
 def main() -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from episodes_to_solve import parse_seeds
-    from several_envs import print_arm_summaries, run_arms
+    from several_envs import env_arms_main
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--env", default="sb3_qigmn_research/TimeAwareCartPole-v1")
-    parser.add_argument("--seeds", nargs="+", default=["2968-2979"])
-    parser.add_argument("--arms", nargs="+", default=["defaults", "no_wide"], choices=["defaults", "no_wide"])
-    parser.add_argument("--workers", type=int, default=2)
-    args = parser.parse_args()
-    jobs = [(args.env, arm, seed) for arm in args.arms for seed in parse_seeds(args.seeds)]
-    rows = run_arms(run, jobs, args.workers)
-    print_arm_summaries(rows, args.arms, args.env)
+    env_arms_main(run, __doc__, "sb3_qigmn_research/TimeAwareCartPole-v1", "2968-2979", ["defaults", "no_wide"])
 
 
 if __name__ == "__main__":
