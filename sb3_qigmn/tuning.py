@@ -5,8 +5,9 @@ rl_zoo3's ``ExperimentManager`` hands ``--storage`` to Optuna as a bare string, 
 died stays RUNNING for ever, and it scores a trial by one greedy evaluation. The launcher installs
 :class:`TuningExperimentManager` in its place (``rl_zoo3.train`` looks the class up by name), which
 
-- builds Optuna's ``RDBStorage`` for a database URL with a heartbeat, and a
-  ``RetryHeartbeatStaleTrialCallback`` that fails a stale trial and queues it again with its parameters;
+- builds Optuna's ``RDBStorage`` for a database URL with a heartbeat, and fails a stale trial and queues
+  it again with its parameters (as Optuna's ``RetryHeartbeatStaleTrialCallback`` does, but with the retry
+  holding the trial's place before the trial fails, so that no live worker starts a fresh trial instead);
 - with ``--max-total-trials``, keeps a worker that finds the study full while other trials still run
   until those end or go stale, so that a dead worker's trial, which counts as running, is retried
   rather than left RUNNING with the study one trial short;
@@ -27,8 +28,9 @@ from typing import Any
 
 import numpy as np
 import optuna
-from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
-from optuna.trial import TrialState
+from optuna.exceptions import UpdateFinishedTrialError
+from optuna.storages import RDBStorage
+from optuna.trial import FrozenTrial, TrialState
 from rl_zoo3 import hyperparams_opt
 from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.utils import ALGOS
@@ -71,11 +73,25 @@ def is_database_url(storage: object) -> bool:
 
 
 class HeartbeatStorage(RDBStorage):
-    """Optuna's RDBStorage, passed through rl_zoo3's storage handling.
+    """Optuna's RDBStorage with a heartbeat, which fails a stale trial and queues its retry itself.
 
     rl_zoo3 tests ``storage.endswith(".log")`` to pick its journal storage and otherwise hands the
     value to ``optuna.create_study``; a database storage answers False, and prints as its URL.
+
+    Optuna's ``fail_stale_trials`` (run before each trial and by the launcher's wait) fails a stale trial
+    and only then has its callback queue the retry. In between, the study is a trial short by rl_zoo3's
+    count (COMPLETE, RUNNING, PRUNED; not WAITING) and holds no WAITING trial, so a live worker that
+    counts and asks then starts a fresh trial, which fills ``--max-total-trials`` and strands the retry
+    (seen once in a few dozen runs of the three-worker test). Here the retry is created RUNNING first,
+    so that it is counted, then the stale trial fails, then the retry turns WAITING for the next ask.
+
+    :param max_retry: times one trial is queued again (its ``retry_history`` as Optuna's callback keeps it).
     """
+
+    def __init__(self, url: str, *, max_retry: int | None = None, **kwargs: Any) -> None:
+        super().__init__(url, **kwargs)
+        self.max_retry = max_retry
+        self.queued = 0  # retries this process queued: which worker owns a retry (see _retry_queued_here)
 
     def endswith(self, suffix: str) -> bool:
         return self.url.endswith(suffix)
@@ -83,22 +99,49 @@ class HeartbeatStorage(RDBStorage):
     def __str__(self) -> str:
         return self.url
 
+    def _get_stale_trial_ids(self, study_id: int) -> list[int]:
+        """Fail and retry each stale trial here; none is left for ``fail_stale_trials`` to fail."""
+        for trial_id in super()._get_stale_trial_ids(study_id):
+            self._fail_and_retry(study_id, self.get_trial(trial_id))
+        return []
 
-class CountingRetryCallback(RetryHeartbeatStaleTrialCallback):
-    """Optuna's retry of a stale trial, counting the retries this process queued.
-
-    Optuna runs the callback only in the process whose ``fail_stale_trials`` failed the trial, so the
-    count says which worker owns the queued retry (and runs it: two workers that both ran it would
-    add a trial past ``--max-total-trials``).
-    """
-
-    def __init__(self, max_retry: int | None = None, inherit_intermediate_values: bool = False) -> None:
-        super().__init__(max_retry, inherit_intermediate_values)
-        self.queued = 0
-
-    def __call__(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> None:
-        super().__call__(study, trial)
+    def _fail_and_retry(self, study_id: int, stale: FrozenTrial) -> None:
+        """Fail ``stale`` and queue it again with its parameters, the retry taking its place first."""
+        history = [*stale.system_attrs.get("retry_history", []), stale.number]
+        if self.max_retry is not None and len(history) > self.max_retry:
+            _fail_if_unfinished(self, stale._trial_id)
+            return
+        # RUNNING, so counted at once; with no heartbeat, so never taken for a stale trial itself.
+        retry = self.create_new_trial(study_id, _retry_template(stale))
+        if not _fail_if_unfinished(self, stale._trial_id):
+            # Another process failed it first and queues its own retry: this one never runs.
+            self.set_trial_system_attr(retry, "duplicate_retry_of", stale.number)
+            self.set_trial_state_values(retry, TrialState.FAIL)
+            return
+        self.set_trial_system_attr(retry, "failed_trial", stale.system_attrs.get("failed_trial", stale.number))
+        self.set_trial_system_attr(retry, "retry_history", history)
+        self.set_trial_state_values(retry, TrialState.WAITING)
         self.queued += 1
+
+
+def _retry_template(stale: FrozenTrial) -> FrozenTrial:
+    """A RUNNING trial with ``stale``'s parameters and user attributes (no values, no retry marks yet)."""
+    system_attrs = {k: v for k, v in stale.system_attrs.items() if k not in ("failed_trial", "retry_history")}
+    return optuna.create_trial(
+        state=TrialState.RUNNING,
+        params=stale.params,
+        distributions=stale.distributions,
+        user_attrs=stale.user_attrs,
+        system_attrs=system_attrs,
+    )
+
+
+def _fail_if_unfinished(storage: RDBStorage, trial_id: int) -> bool:
+    """Mark a trial FAIL; False when another process had finished it (the row lock orders the two)."""
+    try:
+        return storage.set_trial_state_values(trial_id, TrialState.FAIL)
+    except UpdateFinishedTrialError:
+        return False
 
 
 def heartbeat_storage(url: str, options: TuningOptions) -> HeartbeatStorage:
@@ -107,7 +150,7 @@ def heartbeat_storage(url: str, options: TuningOptions) -> HeartbeatStorage:
         url,
         heartbeat_interval=options.heartbeat_interval,
         grace_period=options.grace_period,
-        heartbeat_stale_trial_callback=CountingRetryCallback(max_retry=options.max_retry),
+        max_retry=options.max_retry,
     )
 
 
@@ -166,10 +209,8 @@ class TuningExperimentManager(ExperimentManager):
         storage = self.storage
         if not isinstance(storage, HeartbeatStorage) or self.max_total_trials is None:
             return False
-        callback = storage.heartbeat_stale_trial_callback
-        assert isinstance(callback, CountingRetryCallback)
         study = optuna.load_study(study_name=self.study_name, storage=storage)
-        queued = callback.queued
+        queued = storage.queued
         interval = float(self.options.heartbeat_interval)
         deadline = time.monotonic() + self.options.grace_period + 2 * interval
         quiet = 0  # polls in a row that saw no running trial
@@ -177,7 +218,7 @@ class TuningExperimentManager(ExperimentManager):
         def settled() -> bool:
             # A second quiet poll only when this worker queued a retry: a worker that queued none is done
             # at once when nothing runs (the common end of a search).
-            return quiet >= (2 if callback.queued > queued else 1)
+            return quiet >= (2 if storage.queued > queued else 1)
 
         while not settled() and time.monotonic() < deadline:
             with warnings.catch_warnings():  # Optuna marks it experimental; optimize() calls it as well
@@ -186,7 +227,7 @@ class TuningExperimentManager(ExperimentManager):
             quiet = quiet + 1 if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)) else 0
             if not settled():
                 time.sleep(min(interval, max(0.0, deadline - time.monotonic())))
-        if not settled() or callback.queued == queued:
+        if not settled() or storage.queued == queued:
             return False
         return bool(study.get_trials(deepcopy=False, states=(TrialState.WAITING,)))
 

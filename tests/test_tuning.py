@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 import uuid
+import warnings
 from pathlib import Path
 
 import optuna
@@ -22,7 +23,7 @@ from optuna.storages import RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
 from sb3_qigmn.evaluation import censored_episodes_before_solve
-from sb3_qigmn.tuning import TuningOptions, is_database_url, merge_draw
+from sb3_qigmn.tuning import TuningOptions, heartbeat_storage, is_database_url, merge_draw
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,6 +110,82 @@ def test_a_postgres_study_loses_no_trial_to_a_killed_worker(tmp_path: Path, n_tr
     assert retries and retries[-1].state == TrialState.COMPLETE
     # The retry ran with the parameters the killed trial had drawn before it died (the rest drawn afresh).
     assert failed.params and failed.params.items() <= retries[-1].params.items()
+
+
+_COUNTED = (TrialState.COMPLETE, TrialState.RUNNING, TrialState.PRUNED)  # rl_zoo3's --max-total-trials count
+
+
+def _study_with_a_stale_trial(tmp_path: Path, max_retry: int = 3) -> tuple[optuna.Study, optuna.Trial]:
+    """A SQLite study (heartbeat 1 s, grace 1 s) whose one trial drew a parameter and then stopped beating."""
+    options = TuningOptions(heartbeat_interval=1, grace_period=1, max_retry=max_retry)
+    storage = heartbeat_storage(f"sqlite:///{tmp_path / 'study.db'}", options)
+    study = optuna.create_study(storage=storage, study_name="stale")
+    trial = study.ask()
+    trial.suggest_float("x", 0.0, 1.0)
+    trial.set_user_attr("worker", "dead:1")
+    storage.record_heartbeat(trial._trial_id)
+    time.sleep(2.5)  # the database's clock (seconds) must pass the grace period
+    return study, trial
+
+
+def _fail_stale(study: optuna.Study) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
+
+
+def test_a_stale_trial_fails_only_once_its_retry_holds_its_place(tmp_path: Path) -> None:
+    """No moment in which the study is a trial short by rl_zoo3's count and has no WAITING trial (a live
+    worker that counted and asked then would start a fresh trial and strand the retry)."""
+    study, stale = _study_with_a_stale_trial(tmp_path)
+    storage = study._storage._backend  # the HeartbeatStorage under Optuna's cache
+    reader = optuna.storages.RDBStorage(storage.url)  # another process's view of the database
+    seen: list[list[TrialState]] = []
+    set_state = storage.set_trial_state_values
+
+    def spy(trial_id: int, state: TrialState, values: object = None) -> bool:
+        if trial_id == stale._trial_id and state == TrialState.FAIL:
+            seen.append([t.state for t in reader.get_all_trials(study._study_id, deepcopy=False)])
+        return set_state(trial_id, state, values)
+
+    storage.set_trial_state_values = spy
+    _fail_stale(study)
+    assert len(seen) == 1
+    # Just before the stale trial fails: it and a second trial that rl_zoo3 counts.
+    assert sum(state in _COUNTED for state in seen[0]) == 2, seen[0]
+    trials = study.get_trials(deepcopy=False)
+    assert [t.state for t in trials] == [TrialState.FAIL, TrialState.WAITING]
+    retry = trials[1]
+    assert retry.params == stale.params and retry.user_attrs == {"worker": "dead:1"}
+    assert retry.system_attrs["failed_trial"] == 0 and retry.system_attrs["retry_history"] == [0]
+    assert storage.queued == 1
+    assert study.ask().number == 1  # the next ask takes the retry
+
+
+def test_a_stale_trial_failed_by_another_worker_first_is_retried_once(tmp_path: Path) -> None:
+    study, stale = _study_with_a_stale_trial(tmp_path)
+    storage = study._storage._backend
+    other = optuna.storages.RDBStorage(storage.url)
+    create = storage.create_new_trial
+
+    def create_then_lose(study_id: int, template_trial: object = None) -> int:
+        trial_id = create(study_id, template_trial)
+        other.set_trial_state_values(stale._trial_id, TrialState.FAIL)  # the other worker wins the race
+        return trial_id
+
+    storage.create_new_trial = create_then_lose
+    _fail_stale(study)
+    trials = study.get_trials(deepcopy=False)
+    assert [t.state for t in trials] == [TrialState.FAIL, TrialState.FAIL]
+    assert trials[1].system_attrs.get("duplicate_retry_of") == 0 and "failed_trial" not in trials[1].system_attrs
+    assert storage.queued == 0
+
+
+def test_a_trial_is_not_retried_past_max_retry(tmp_path: Path) -> None:
+    study, _ = _study_with_a_stale_trial(tmp_path, max_retry=0)
+    _fail_stale(study)
+    assert [t.state for t in study.get_trials(deepcopy=False)] == [TrialState.FAIL]
+    assert study._storage._backend.queued == 0
 
 
 def test_merge_draw_keeps_the_config_keys_of_nested_dicts() -> None:
