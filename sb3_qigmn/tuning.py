@@ -111,7 +111,9 @@ class HeartbeatStorage(RDBStorage):
         if self.max_retry is not None and len(history) > self.max_retry:
             _fail_if_unfinished(self, stale._trial_id)
             return
-        # RUNNING, so counted at once; with no heartbeat, so never taken for a stale trial itself.
+        # RUNNING, so counted at once; with no heartbeat, so never taken for a stale trial itself (a heartbeat
+        # recorded now would be old when a worker pops the retry). A worker killed in the milliseconds until
+        # the retry turns WAITING leaves it RUNNING: a narrower window than Optuna's own, which loses the retry.
         retry = self.create_new_trial(study_id, _retry_template(stale))
         if not _fail_if_unfinished(self, stale._trial_id):
             # Another process failed it first and queues its own retry: this one never runs.
