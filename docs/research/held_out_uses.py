@@ -1,0 +1,169 @@
+"""Experiment (research record): the defaults on uses of the base tasks that no suite contains; measured,
+nothing adopted.
+
+Each task below is a suite base task seen through one wrapper a user might put on it:
+
+- ``Distractor<base>``: ``n`` dims of white noise (a fresh N(0, 1) draw each step, declared unbounded)
+  appended to the observation, as from sensors that say nothing about the task (4 on CartPole and
+  Acrobot, 2 on MountainCar);
+- ``ConstantDim<base>``: one dim that never varies (0.5, declared in [-1, 1]);
+- ``SensorNoise<base>``: N(0, std^2) added to every observed dim (std 0.05 on CartPole, 0.2 on Acrobot),
+  the dims then declared unbounded;
+- ``ExtraActions<base>``: more actions than the base has, each one of the base's (CartPole's 2 as 4,
+  Acrobot's 3 as 5);
+- ``specless/CartPole-v1``: CartPole's physics as an instance in a ``TimeLimit`` of 500, with no spec
+  (no ``reward_threshold`` nor ``max_episode_steps`` to read; solved at 475).
+
+The noise is drawn from a generator seeded by the env's reset seed, so a run is repeatable. The arms:
+``defaults`` (the package) and ``prior_on_task_dims`` (the defaults with the prior's columns of the
+appended dims set to 0, as if the prior knew which dims are the task's: on the distractor tasks only).
+
+    python docs/research/held_out_uses.py --env sb3_qigmn_research/DistractorCartPole-v1 --seeds 3052-3063
+
+runs the named arms, 300 episodes each, and prints one JSON line per run and a summary per arm (solved
+at the task's published threshold by Gym's 100-episode criterion, first-100 and last-100 means).
+Results in tuning.md, "Uses no suite contains".
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.wrappers import TimeLimit
+
+from sb3_qigmn import QIGMN
+
+
+class AppendedDims(gym.ObservationWrapper):
+    """The base observation with ``n`` dims appended: white noise (N(0, 1) each step) or a constant 0.5."""
+
+    def __init__(self, env: gym.Env, n: int, constant: bool = False) -> None:
+        super().__init__(env)
+        self.n, self.constant = n, constant
+        self.rng = np.random.default_rng(0)
+        bound = np.full(n, 1.0 if constant else np.inf)
+        low, high = env.observation_space.low, env.observation_space.high
+        self.observation_space = gym.spaces.Box(
+            np.concatenate([low, -bound]), np.concatenate([high, bound]), dtype=np.float64
+        )
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        if seed is not None:
+            self.rng = np.random.default_rng(seed + 1)
+        return super().reset(seed=seed, options=options)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        extra = np.full(self.n, 0.5) if self.constant else self.rng.normal(size=self.n)
+        return np.concatenate([np.asarray(observation, dtype=np.float64), extra])
+
+
+class SensorNoise(gym.ObservationWrapper):
+    """Every observed dim plus N(0, std^2) noise, drawn afresh each step; the dims declared unbounded."""
+
+    def __init__(self, env: gym.Env, std: float) -> None:
+        super().__init__(env)
+        self.std = std
+        self.rng = np.random.default_rng(0)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, env.observation_space.shape, np.float64)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        if seed is not None:
+            self.rng = np.random.default_rng(seed + 1)
+        return super().reset(seed=seed, options=options)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return np.asarray(observation, dtype=np.float64) + self.std * self.rng.normal(size=np.shape(observation))
+
+
+class ExtraActions(gym.ActionWrapper):
+    """``Discrete(len(mapping))``: action ``i`` plays the base's action ``mapping[i]``."""
+
+    def __init__(self, env: gym.Env, mapping: list[int]) -> None:
+        super().__init__(env)
+        self.mapping = mapping
+        self.action_space = gym.spaces.Discrete(len(mapping))
+
+    def action(self, action: int) -> int:
+        return self.mapping[int(action)]
+
+
+def _register(name: str, base: str, wrap: Any) -> None:
+    env_id = f"sb3_qigmn_research/{name}"
+    if env_id not in gym.registry:
+
+        def make(**kwargs: Any) -> gym.Env:
+            return wrap(gym.make(base, **kwargs))
+
+        # The base's TimeLimit is inside; its threshold is the variant's.
+        gym.register(env_id, entry_point=make, max_episode_steps=None, reward_threshold=gym.spec(base).reward_threshold)
+
+
+for _base, _n in (("CartPole-v1", 4), ("Acrobot-v1", 4), ("MountainCar-v0", 2)):
+    _register(f"Distractor{_base}", _base, lambda env, n=_n: AppendedDims(env, n))
+_register("ConstantDimCartPole-v1", "CartPole-v1", lambda env: AppendedDims(env, 1, constant=True))
+_register("SensorNoiseCartPole-v1", "CartPole-v1", lambda env: SensorNoise(env, 0.05))
+_register("SensorNoiseAcrobot-v1", "Acrobot-v1", lambda env: SensorNoise(env, 0.2))
+_register("ExtraActionsCartPole-v1", "CartPole-v1", lambda env: ExtraActions(env, [0, 1, 0, 1]))
+_register("ExtraActionsAcrobot-v1", "Acrobot-v1", lambda env: ExtraActions(env, [0, 1, 2, 2, 0]))
+
+
+class PriorOnTaskDimsQIGMN(QIGMN):
+    """The defaults with the prior's columns of the last ``n_appended`` dims set to 0."""
+
+    n_appended = 0
+
+    def _in_state_units(self, weights: np.ndarray) -> np.ndarray:
+        weights = super()._in_state_units(weights).copy()
+        weights[:, weights.shape[1] - self.n_appended :] = 0.0
+        return weights
+
+
+def _make(env_id: str) -> tuple[gym.Env, float | None]:
+    """The env of ``env_id`` and its solve threshold."""
+    if env_id == "specless/CartPole-v1":
+        from gymnasium.envs.classic_control import CartPoleEnv
+
+        return TimeLimit(CartPoleEnv(), 500), 475.0
+    env = gym.make(env_id)
+    return env, env.spec.reward_threshold
+
+
+def run(job: tuple[str, str, int]) -> dict[str, Any]:
+    env_id, arm, seed = job
+    import torch
+    from several_envs import arm_row
+
+    torch.set_num_threads(1)
+    env, threshold = _make(env_id)
+    if arm == "prior_on_task_dims":
+        n = env.observation_space.shape[0] - gym.make(_base_of(env_id)).observation_space.shape[0]
+        model: QIGMN = type("Oracle", (PriorOnTaskDimsQIGMN,), {"n_appended": n})(env, seed=seed)
+    else:
+        model = QIGMN(env, seed=seed)
+    return arm_row(env_id, arm, seed, model, threshold)
+
+
+def _base_of(env_id: str) -> str:
+    """The base task of a distractor variant (``sb3_qigmn_research/DistractorCartPole-v1`` -> ``CartPole-v1``)."""
+    name = env_id.split("/")[-1]
+    if not name.startswith("Distractor"):
+        raise ValueError(f"prior_on_task_dims runs on the distractor tasks only, not {env_id}")
+    return name[len("Distractor") :]
+
+
+def main() -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from several_envs import env_arms_main
+
+    env_arms_main(
+        run, __doc__, "sb3_qigmn_research/DistractorCartPole-v1", "3052-3063", ["defaults", "prior_on_task_dims"]
+    )
+
+
+if __name__ == "__main__":
+    main()
