@@ -30,7 +30,7 @@ from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
 from sb3_qigmn.igmn import all_finite
 from sb3_qigmn.policies import ArrayQPolicy, check_spaces
 
-__all__ = ["StackAlgorithm", "box_bounds"]
+__all__ = ["StackAlgorithm", "box_bounds", "merge_moments", "next_state_r2", "transition_moments"]
 
 # A bound at or beyond this magnitude is treated as "unbounded" (some envs use float32 max instead of inf).
 _UNBOUNDED = 1e30
@@ -52,6 +52,58 @@ def bounds_scaling(space: spaces.Box) -> tuple[np.ndarray, np.ndarray]:
     centre = np.where(bounded, (np.where(bounded, low, 0.0) + np.where(bounded, high, 0.0)) / 2.0, 0.0)
     half = np.where(bounded, (np.where(bounded, high, 1.0) - np.where(bounded, low, -1.0)) / 2.0, 1.0)
     return centre, half
+
+
+def transition_moments(
+    states: np.ndarray, actions: np.ndarray, next_states: np.ndarray, n_actions: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and the co-moment matrix of ``z = [s, one_hot(a), s']`` over a batch of transitions.
+
+    :param states: array of shape (n, d), n >= 1
+    :param actions: int array of shape (n,)
+    :param next_states: array of shape (n, d)
+    :param n_actions: the number of actions
+    :return: arrays of shape (q,) and (q, q), ``q = 2 d + n_actions``: the mean of ``z`` and the sum over
+        the batch of the outer products of ``z - mean``
+    """
+    z = np.concatenate([states, np.eye(n_actions)[actions], next_states], axis=1)
+    mean = z.mean(axis=0)
+    dev = z - mean
+    return mean, dev.T @ dev
+
+
+def merge_moments(
+    a: tuple[np.ndarray, np.ndarray], n_a: int, b: tuple[np.ndarray, np.ndarray], n_b: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and co-moment matrix (:func:`transition_moments`) of two batches together, from theirs (Chan,
+    Golub and LeVeque's pairwise update: no sums of raw squares, so a dim far from 0 keeps its spread's digits).
+
+    :param a: the mean (q,) and co-moment (q, q) of ``n_a`` rows
+    :param b: the same of ``n_b`` rows
+    :return: the mean (q,) and co-moment (q, q) of the ``n_a + n_b`` rows
+    """
+    n = n_a + n_b
+    delta = b[0] - a[0]
+    return a[0] + delta * (n_b / n), a[1] + b[1] + np.outer(delta, delta) * (n_a * n_b / n)
+
+
+def next_state_r2(comoment: np.ndarray, state_dim: int, n_actions: int) -> tuple[np.ndarray, int]:
+    """Per state dim, the share of the variance of its next value that a linear function of the state and the
+    action explains (the R^2 of least squares), from the co-moment of ``[s, one_hot(a), s']``.
+
+    :param comoment: array of shape (q, q), ``q = 2 * state_dim + n_actions``
+    :return: array of shape (state_dim,) (nan where the next value never varies), and the number of
+        regressors ``p = state_dim + n_actions - 1`` (the first action's column is the intercept's)
+    """
+    inputs = np.r_[np.arange(state_dim), state_dim + np.arange(1, n_actions)]
+    outputs = state_dim + n_actions + np.arange(state_dim)
+    c_xx = comoment[np.ix_(inputs, inputs)]
+    c_xy = comoment[np.ix_(inputs, outputs)]
+    beta = np.linalg.lstsq(c_xx, c_xy, rcond=None)[0]  # least squares: singular for a dim that never varies
+    explained = np.einsum("id,id->d", c_xy, beta)
+    total = np.diag(comoment)[outputs]
+    varies = total > 0.0
+    return np.where(varies, explained / np.where(varies, total, 1.0), np.nan), len(inputs)
 
 
 def _next_observations(new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> list[Any]:

@@ -13,12 +13,20 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch as th
+from gymnasium import spaces
 from gymnasium.wrappers import TimeLimit
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
 from sb3_qigmn.buffers import ReplayOrder, StackContents
-from sb3_qigmn.common import StackAlgorithm, bounds_scaling, box_bounds
+from sb3_qigmn.common import (
+    StackAlgorithm,
+    bounds_scaling,
+    box_bounds,
+    merge_moments,
+    next_state_r2,
+    transition_moments,
+)
 from sb3_qigmn.episode_control import (
     EpisodeControl,
     EpisodeEvent,
@@ -45,6 +53,15 @@ UNITS_BAND = 30.0
 # The mirror for wide dims: on the raw map the prior reads a dim whose range exceeds UNITS_BAND times the
 # median range of the dims as spanning that median (QIGMN._in_state_units). No suite task has one (the widest
 # against its median: Acrobot's second velocity, 18 pi = 56.5 against 2), so every suite and zoo run is as it was.
+# A dim of a Box observation is read as white noise, and the prior's column of it set to 0, while
+# R2 - p / n + 2 / sqrt(n) < WHITE_NOISE_R2: R2 the share of its next value's variance that a linear function of
+# the state and action explains over the n transitions learned from, p the regressors (QIGMN._white_noise_dims).
+# p / n is the R2 that noise gets by chance; 2 / sqrt(n) keeps a real dim from it while n is small. Why 0.25:
+# white noise has R2 near p / n; the suite's dims have 0.45 (LunarLander's angular velocity) to 1.0 under random
+# actions, 0.56 and more from 60 transitions on. Not the lag-one correlation of the dim alone: under a
+# balancing controller that flips its push each step, CartPole's velocities have one near 0 (0.06 and -0.05
+# on the zoo entry's seed 1), while the push explains their change.
+WHITE_NOISE_R2 = 0.25
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
 _IGMN_KWARGS_SET_BY_QIGMN = {
@@ -169,6 +186,11 @@ class QIGMN(StackAlgorithm):
     # attributes, so a model saved before they existed loads with none seen.
     _state_low: np.ndarray | None = None
     _state_high: np.ndarray | None = None
+    # The mean and co-moment of [s, one_hot(a), s'] over the transitions learned from (common.transition_moments)
+    # and their count; None and 0 before any. Class attributes, so a model saved before they existed loads
+    # with none seen.
+    _transition_moments: tuple[np.ndarray, np.ndarray] | None = None
+    _transition_count: int = 0
 
     def __init__(
         self,
@@ -439,6 +461,14 @@ class QIGMN(StackAlgorithm):
         change but whose weight against the learned Q it would (an absolute bar cost CartPole so declared
         4/12 solved, down to 1/12). The scaled map reads every bounded dim on [-1, 1] already.
 
+        Why the white-noise dims (:meth:`_white_noise_dims`): a dim whose next value owes nothing to its value
+        now (sensors that say nothing about the task) makes the prior's action a coin flip at each step, so
+        few draws ever balance. CartPole-v1 with 4 such dims appended (a fresh N(0, 1) draw each step)
+        solved 6 of 12 tuning seeds, and 7 with the rule; its first-100 mean rose from 93.0 to 163.8, near
+        the 181.7 of a prior told which dims are the task's; Acrobot-v1 so, 6/12 and 11/12
+        (docs/research/tuning.md, "Uses no suite contains"). The learned Q still reads every dim: a dim of
+        white noise that the rewards follow (a context drawn afresh each step) is learned from as before.
+
         :param weights: array of shape (n_actions, state_dim)
         """
         ranges, own = self._unbounded_ranges()
@@ -447,6 +477,7 @@ class QIGMN(StackAlgorithm):
             widths = self._observation_ranges()
             median = float(np.median(widths))
             factors = np.where(widths > UNITS_BAND * median, median / widths, factors)
+        factors = np.where(self._white_noise_dims(), 0.0, factors)
         if np.all(factors == 1.0):
             return weights
         return weights * factors[None, :]
@@ -541,6 +572,40 @@ class QIGMN(StackAlgorithm):
         if self._state_low is not None and self._state_high is not None and len(self._state_low) == len(low):
             low, high = np.minimum(self._state_low, low), np.maximum(self._state_high, high)
         self._state_low, self._state_high = low, high
+
+    def _observe_transitions(self, states: np.ndarray, actions: np.ndarray, next_states: np.ndarray) -> None:
+        """Add a pass's transitions to the moments that :meth:`_white_noise_dims` reads (Box observations only:
+        the one-hot or binary code of another space jumps between cells by design).
+
+        :param states: array of shape (n, state_dim), n >= 1, as the model reads them
+        :param actions: int array of shape (n,)
+        :param next_states: array of shape (n, state_dim)
+        """
+        if not isinstance(self.observation_space, spaces.Box) or len(states) == 0:
+            return
+        batch = transition_moments(states, actions, next_states, self.policy.n_actions)
+        if self._transition_moments is None or self._transition_moments[0].shape != batch[0].shape:
+            self._transition_moments, self._transition_count = batch, len(states)
+        else:
+            self._transition_moments = merge_moments(
+                self._transition_moments, self._transition_count, batch, len(states)
+            )
+            self._transition_count += len(states)
+
+    def _white_noise_dims(self) -> np.ndarray:
+        """Mask (state_dim,) of the dims read as white noise: ``R2 - p / n + 2 / sqrt(n) < WHITE_NOISE_R2``,
+        ``R2`` the share of the dim's next value that a linear function of the state and action explains over
+        the ``n`` transitions learned from, ``p`` the regressors (a dim that never varies is not noise).
+        All False before any transition, and while ``2 / sqrt(n) >= WHITE_NOISE_R2`` (n <= 64)."""
+        dim = self.policy.state_dim
+        n = self._transition_count
+        if self._transition_moments is None or self._transition_moments[0].shape[0] != 2 * dim + self.policy.n_actions:
+            return np.zeros(dim, dtype=bool)
+        if 2.0 / np.sqrt(n) >= WHITE_NOISE_R2:
+            return np.zeros(dim, dtype=bool)
+        r2, p = next_state_r2(self._transition_moments[1], dim, self.policy.n_actions)
+        with np.errstate(invalid="ignore"):  # nan (a next value that never varies) compares False
+            return r2 - p / n + 2.0 / np.sqrt(n) < WHITE_NOISE_R2
 
     def _build_estimator(self) -> IGMN:
         """The joint IGMN over x = [state (S), Q (A)]."""
@@ -817,6 +882,7 @@ class QIGMN(StackAlgorithm):
             rewards = self._vec_normalize_env.normalize_reward(rewards)
         self._observe_rewards(stack.rewards)  # raw: _learned_reward_factor puts them in the learned units
         self._observe_states(states, next_states)  # the states' units, as the model reads them
+        self._observe_transitions(states, actions, next_states)
         if self.separate_q_rate:
             self._set_q_rate()
         n = len(actions)

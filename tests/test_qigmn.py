@@ -1703,3 +1703,103 @@ def test_the_states_units_are_left_alone_on_bounded_tasks_and_saved(tmp_path: Pa
     np.testing.assert_array_equal(loaded._state_high, model._state_high)
     bounded = QIGMN("Acrobot-v1", seed=0).learn(600)
     assert bounded._state_low is None  # no unbounded dim: nothing tracked
+
+
+def _transitions(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n transitions of 4 dims and 3 actions: dims 0-1 move linearly with the state and the action, dim 2 is
+    white noise, dim 3 a constant 7.0 far from 0 with a small wobble that follows dim 0."""
+    rng = np.random.default_rng(seed)
+    states = rng.normal(size=(n, 4))
+    states[:, 3] = 7.0 + 1e-3 * states[:, 0]
+    actions = rng.integers(0, 3, size=n)
+    next_states = np.empty_like(states)
+    next_states[:, 0] = 0.9 * states[:, 0] + 0.1 * states[:, 1] + 0.2 * (actions == 1) + 0.05 * rng.normal(size=n)
+    next_states[:, 1] = states[:, 1] - 0.3 * (actions == 2) + 0.05 * rng.normal(size=n)
+    next_states[:, 2] = rng.normal(size=n)
+    next_states[:, 3] = 7.0 + 1e-3 * next_states[:, 0]
+    return states, actions, next_states
+
+
+def test_next_state_r2_is_the_least_squares_r2_and_merges_batch_by_batch() -> None:
+    """Against direct computation: numpy's lstsq on [1, s, one_hot(a)[:, 1:]] per next dim, and np.cov of the
+    rows ``[s, one_hot(a), s']`` for the moments merged from three batches."""
+    from sb3_qigmn.common import merge_moments, next_state_r2, transition_moments
+
+    states, actions, next_states = _transitions(0, 300)
+    parts = [slice(0, 1), slice(1, 120), slice(120, 300)]
+    moments, count = None, 0
+    for part in parts:
+        batch = transition_moments(states[part], actions[part], next_states[part], 3)
+        moments = batch if moments is None else merge_moments(moments, count, batch, len(states[part]))
+        count += len(states[part])
+    z = np.concatenate([states, np.eye(3)[actions], next_states], axis=1)
+    np.testing.assert_allclose(moments[0], z.mean(axis=0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(moments[1], (len(z) - 1) * np.cov(z.T), rtol=1e-9, atol=1e-9)
+    r2, p = next_state_r2(moments[1], 4, 3)
+    assert p == 6
+    design = np.concatenate([np.ones((300, 1)), states, np.eye(3)[actions][:, 1:]], axis=1)
+    for d in range(4):
+        fit = design @ np.linalg.lstsq(design, next_states[:, d], rcond=None)[0]
+        centred = next_states[:, d] - next_states[:, d].mean()
+        direct = 1.0 - np.sum((next_states[:, d] - fit) ** 2) / np.sum(centred**2)
+        np.testing.assert_allclose(r2[d], direct, rtol=1e-6, atol=1e-9)
+    assert r2[2] < 0.05 and min(r2[0], r2[1], r2[3]) > 0.9
+
+
+def test_the_prior_leaves_out_white_noise_dims_once_the_transitions_show_them(tmp_path: Path) -> None:
+    """Dim 2 of ``_transitions`` is white noise: after 64 transitions nothing is read as noise (the margin
+    2 / sqrt(n) is still 0.25), after 300 dim 2 is, and the prior's column of it is 0; the constant-like dim 3
+    and the moving dims keep their draws. On a Discrete observation space nothing is tracked."""
+    model = QIGMN(SpaceEnv(spaces.Box(-np.inf, np.inf, (4,), np.float64), spaces.Discrete(3)), seed=0)
+    states, actions, next_states = _transitions(1, 300)
+    model._observe_transitions(states[:64], actions[:64], next_states[:64])
+    assert not model._white_noise_dims().any()
+    model._observe_transitions(states[64:], actions[64:], next_states[64:])
+    np.testing.assert_array_equal(model._white_noise_dims(), [False, False, True, False])
+    weights = model._in_state_units(np.ones((3, 4)))
+    np.testing.assert_array_equal(weights[:, 2], 0.0)
+    assert np.all(weights[:, [0, 1, 3]] != 0.0)
+    model.save(tmp_path / "m")  # the moments are the model's: a loaded model reads the same dims as noise
+    loaded = QIGMN.load(tmp_path / "m")
+    assert loaded._transition_count == 300
+    np.testing.assert_array_equal(loaded._transition_moments[1], model._transition_moments[1])
+    np.testing.assert_array_equal(loaded._white_noise_dims(), [False, False, True, False])
+    discrete = QIGMN(SpaceEnv(spaces.Discrete(5), spaces.Discrete(2)), seed=0)
+    discrete._observe_transitions(np.eye(5)[[0, 1, 2]], np.array([0, 1, 0]), np.eye(5)[[1, 2, 3]])
+    assert discrete._transition_moments is None
+
+
+def test_a_balancing_controller_s_velocities_are_not_white_noise() -> None:
+    """CartPole-v1's zoo entry on seed 1 flips its push nearly every step once it balances: the velocities'
+    lag-one correlation falls to 0.06 and -0.05 (a rule on it cut their prior columns), but the push explains
+    their change, so no dim is read as noise."""
+    import yaml
+
+    from sb3_qigmn.zoo import DEFAULT_CONFIGS
+
+    entry = yaml.safe_load(DEFAULT_CONFIGS["qigmn"].read_text())["CartPole-v1"]
+    kwargs = {k: v for k, v in entry.items() if k not in ("n_timesteps", "policy")}
+    model = QIGMN("IGMNPolicy", "CartPole-v1", seed=1, **kwargs).learn(3_000)
+    assert model._transition_count > 1_000
+    assert not model._white_noise_dims().any()
+
+
+def test_the_defaults_balance_cartpole_with_white_noise_sensors_appended() -> None:
+    """Four dims of N(0, 1) noise appended to CartPole-v1: the defaults keep a model that reaches 500 within
+    15,000 steps (seed 3), and the new models' priors have zero columns on the noise dims. Without the rule
+    the best of the last 100 episodes there was 106, and nothing was kept."""
+
+    class Noise(gym.ObservationWrapper):
+        def __init__(self, env: gym.Env) -> None:
+            super().__init__(env)
+            low, high = env.observation_space.low, env.observation_space.high
+            self.observation_space = spaces.Box(np.r_[low, [-np.inf] * 4], np.r_[high, [np.inf] * 4], dtype=np.float64)
+            self.rng = np.random.default_rng(0)
+
+        def observation(self, observation: np.ndarray) -> np.ndarray:
+            return np.r_[observation, self.rng.normal(size=4)]
+
+    model = QIGMN(Noise(gym.make("CartPole-v1")), seed=3).learn(15_000)
+    np.testing.assert_array_equal(model._white_noise_dims(), [False] * 4 + [True] * 4)
+    np.testing.assert_array_equal(model.prior_weights_[:, 4:], 0.0)
+    assert max(info["r"] for info in model.ep_info_buffer) >= 475.0 and model.frozen_

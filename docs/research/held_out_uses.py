@@ -122,6 +122,13 @@ class PriorOnTaskDimsQIGMN(QIGMN):
         return weights
 
 
+class NoWhiteNoiseQIGMN(QIGMN):
+    """The package without the white-noise rule (as before it): no dim is read as white noise."""
+
+    def _white_noise_dims(self) -> np.ndarray:
+        return np.zeros(self.policy.state_dim, dtype=bool)
+
+
 def _make(env_id: str) -> tuple[gym.Env, float | None]:
     """The env of ``env_id`` and its solve threshold."""
     if env_id == "specless/CartPole-v1":
@@ -143,7 +150,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
         n = env.observation_space.shape[0] - gym.make(_base_of(env_id)).observation_space.shape[0]
         model: QIGMN = type("Oracle", (PriorOnTaskDimsQIGMN,), {"n_appended": n})(env, seed=seed)
     else:
-        model = QIGMN(env, seed=seed)
+        model = (NoWhiteNoiseQIGMN if arm == "no_white_noise" else QIGMN)(env, seed=seed)
     return arm_row(env_id, arm, seed, model, threshold)
 
 
@@ -161,7 +168,11 @@ def main() -> None:
     from several_envs import env_arms_main
 
     env_arms_main(
-        run, __doc__, "sb3_qigmn_research/DistractorCartPole-v1", "3052-3063", ["defaults", "prior_on_task_dims"]
+        run,
+        __doc__,
+        "sb3_qigmn_research/DistractorCartPole-v1",
+        "3052-3063",
+        ["defaults", "no_white_noise", "prior_on_task_dims"],
     )
 
 
