@@ -57,10 +57,12 @@ UNITS_BAND = 30.0
 # R2 - p / n + 2 / sqrt(n) < WHITE_NOISE_R2: R2 the share of its next value's variance that a linear function of
 # the state and action explains over the n transitions learned from, p the regressors (QIGMN._white_noise_dims).
 # p / n is the R2 that noise gets by chance; 2 / sqrt(n) keeps a real dim from it while n is small. Why 0.25:
-# white noise has R2 near p / n; the suite's dims have 0.45 (LunarLander's angular velocity) to 1.0 under random
-# actions, 0.56 and more from 60 transitions on. Not the lag-one correlation of the dim alone: under a
-# balancing controller that flips its push each step, CartPole's velocities have one near 0 (0.06 and -0.05
-# on the zoo entry's seed 1), while the push explains their change.
+# white noise has R2 near p / n, the suite's moving dims 0.45 (LunarLander's angular velocity) to 1.0 under
+# random actions. A contact flag that a lander's legs touch for a step or two is as unforeseeable: one of
+# the suite's 220 runs read a leg's contact as noise (LunarLanderMoon-v3 seed 103, R2 0.06 after 1,097
+# transitions), which only leaves a random weight on it out of the prior. Not the lag-one correlation of
+# the dim alone: under a balancing controller that flips its push each step, CartPole's velocities have one
+# near 0 (0.06 and -0.05 on the zoo entry's seed 1), while the push explains their change.
 WHITE_NOISE_R2 = 0.25
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
