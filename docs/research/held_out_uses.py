@@ -6,6 +6,8 @@ Each task below is a suite base task seen through one wrapper a user might put o
 - ``Distractor<base>``: ``n`` dims of white noise (a fresh N(0, 1) draw each step, declared unbounded)
   appended to the observation, as from sensors that say nothing about the task (4 on CartPole and
   Acrobot, 2 on MountainCar);
+- ``SlowDistractorCartPole-v1``: 4 dims of AR(1) noise (lag-one correlation 0.95, unit spread) appended:
+  foreseeable from themselves, so not white noise, yet saying nothing about the task;
 - ``ConstantDim<base>``: one dim that never varies (0.5, declared in [-1, 1]);
 - ``SensorNoise<base>``: N(0, std^2) added to every observed dim (std 0.05 on CartPole, 0.2 on Acrobot),
   the dims then declared unbounded;
@@ -61,6 +63,19 @@ class AppendedDims(gym.ObservationWrapper):
         return np.concatenate([np.asarray(observation, dtype=np.float64), extra])
 
 
+class SlowNoise(AppendedDims):
+    """``n`` appended dims of AR(1) noise, ``x' = rho x + sqrt(1 - rho^2) e`` with ``e`` ~ N(0, 1): unit spread,
+    foreseeable from the dim itself, saying nothing about the task."""
+
+    def __init__(self, env: gym.Env, n: int, rho: float) -> None:
+        super().__init__(env, n)
+        self.rho, self.x = rho, np.zeros(n)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        self.x = self.rho * self.x + np.sqrt(1.0 - self.rho**2) * self.rng.normal(size=self.n)
+        return np.concatenate([np.asarray(observation, dtype=np.float64), self.x])
+
+
 class SensorNoise(gym.ObservationWrapper):
     """Every observed dim plus N(0, std^2) noise, drawn afresh each step; the dims declared unbounded."""
 
@@ -104,6 +119,7 @@ def _register(name: str, base: str, wrap: Any) -> None:
 
 for _base, _n in (("CartPole-v1", 4), ("Acrobot-v1", 4), ("MountainCar-v0", 2)):
     _register(f"Distractor{_base}", _base, lambda env, n=_n: AppendedDims(env, n))
+_register("SlowDistractorCartPole-v1", "CartPole-v1", lambda env: SlowNoise(env, 4, 0.95))
 _register("ConstantDimCartPole-v1", "CartPole-v1", lambda env: AppendedDims(env, 1, constant=True))
 _register("SensorNoiseCartPole-v1", "CartPole-v1", lambda env: SensorNoise(env, 0.05))
 _register("SensorNoiseAcrobot-v1", "Acrobot-v1", lambda env: SensorNoise(env, 0.2))
@@ -157,9 +173,10 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
 def _base_of(env_id: str) -> str:
     """The base task of a distractor variant (``sb3_qigmn_research/DistractorCartPole-v1`` -> ``CartPole-v1``)."""
     name = env_id.split("/")[-1]
-    if not name.startswith("Distractor"):
-        raise ValueError(f"prior_on_task_dims runs on the distractor tasks only, not {env_id}")
-    return name[len("Distractor") :]
+    for prefix in ("SlowDistractor", "Distractor"):
+        if name.startswith(prefix):
+            return name[len(prefix) :]
+    raise ValueError(f"prior_on_task_dims runs on the distractor tasks only, not {env_id}")
 
 
 def main() -> None:
