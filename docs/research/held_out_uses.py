@@ -6,7 +6,7 @@ Each task below is a suite base task seen through one wrapper a user might put o
 - ``Distractor<base>``: ``n`` dims of white noise (a fresh N(0, 1) draw each step, declared unbounded)
   appended to the observation, as from sensors that say nothing about the task (4 on CartPole and
   Acrobot, 2 on MountainCar);
-- ``SlowDistractorCartPole-v1``: 4 dims of AR(1) noise (lag-one correlation 0.95, unit spread) appended:
+- ``SlowDistractor<base>`` (CartPole-v1, Acrobot-v1): 4 dims of AR(1) noise (lag-one correlation 0.95, unit spread) appended:
   foreseeable from themselves, so not white noise, yet saying nothing about the task;
 - ``ConstantDim<base>``: one dim that never varies (0.5, declared in [-1, 1]);
 - ``SensorNoise<base>``: N(0, std^2) added to every observed dim (std 0.05 on CartPole, 0.2 on Acrobot),
@@ -120,6 +120,7 @@ def _register(name: str, base: str, wrap: Any) -> None:
 for _base, _n in (("CartPole-v1", 4), ("Acrobot-v1", 4), ("MountainCar-v0", 2)):
     _register(f"Distractor{_base}", _base, lambda env, n=_n: AppendedDims(env, n))
 _register("SlowDistractorCartPole-v1", "CartPole-v1", lambda env: SlowNoise(env, 4, 0.95))
+_register("SlowDistractorAcrobot-v1", "Acrobot-v1", lambda env: SlowNoise(env, 4, 0.95))
 _register("ConstantDimCartPole-v1", "CartPole-v1", lambda env: AppendedDims(env, 1, constant=True))
 _register("SensorNoiseCartPole-v1", "CartPole-v1", lambda env: SensorNoise(env, 0.05))
 _register("SensorNoiseAcrobot-v1", "Acrobot-v1", lambda env: SensorNoise(env, 0.2))
