@@ -6,8 +6,8 @@ Each task below is a suite base task seen through one wrapper a user might put o
 - ``Distractor<base>``: ``n`` dims of white noise (a fresh N(0, 1) draw each step, declared unbounded)
   appended to the observation, as from sensors that say nothing about the task (4 on CartPole and
   Acrobot, 2 on MountainCar);
-- ``SlowDistractor<base>`` (CartPole-v1, Acrobot-v1): 4 dims of AR(1) noise (lag-one correlation 0.95, unit spread) appended:
-  foreseeable from themselves, so not white noise, yet saying nothing about the task;
+- ``SlowDistractor<base>`` (CartPole-v1, Acrobot-v1): 4 dims of AR(1) noise (lag-one correlation 0.95, unit
+  spread) appended: foreseeable from themselves, so not white noise, yet saying nothing about the task;
 - ``ConstantDim<base>``: one dim that never varies (0.5, declared in [-1, 1]);
 - ``SensorNoise<base>``: N(0, std^2) added to every observed dim (std 0.05 on CartPole, 0.2 on Acrobot),
   the dims then declared unbounded;
