@@ -463,11 +463,11 @@ class QIGMN(StackAlgorithm):
         change but whose weight against the learned Q it would (an absolute bar cost CartPole so declared
         4/12 solved, down to 1/12). The scaled map reads every bounded dim on [-1, 1] already.
 
-        Why the white-noise dims (:meth:`_white_noise_dims`): a dim whose next value owes nothing to its value
-        now (sensors that say nothing about the task) makes the prior's action a coin flip at each step, so
-        few draws ever balance. CartPole-v1 with 4 such dims appended (a fresh N(0, 1) draw each step)
-        solved 6 of 12 tuning seeds, and 7 with the rule; its first-100 mean rose from 93.0 to 163.8, near
-        the 181.7 of a prior told which dims are the task's; Acrobot-v1 so, 6/12 and 11/12
+        Why the white-noise dims (:meth:`_white_noise_dims`): a dim whose next value owes nothing to the state
+        and action now (sensors that say nothing about the task) makes the prior's action a coin flip at each
+        step, so few draws ever balance. CartPole-v1 with 4 such dims appended (a fresh N(0, 1) draw each
+        step) solved 6 of 12 tuning seeds, and 7 with the rule; its first-100 mean rose from 93.0 to 197.9,
+        against 181.7 for a prior told which dims are the task's; Acrobot-v1 so, 6/12 and 11/12
         (docs/research/tuning.md, "Uses no suite contains"). The learned Q still reads every dim: a dim of
         white noise that the rewards follow (a context drawn afresh each step) is learned from as before.
 
@@ -606,8 +606,7 @@ class QIGMN(StackAlgorithm):
         if 2.0 / np.sqrt(n) >= WHITE_NOISE_R2:
             return np.zeros(dim, dtype=bool)
         r2, p = next_state_r2(self._transition_moments[1], dim, self.policy.n_actions)
-        with np.errstate(invalid="ignore"):  # nan (a next value that never varies) compares False
-            return r2 - p / n + 2.0 / np.sqrt(n) < WHITE_NOISE_R2
+        return r2 - p / n + 2.0 / np.sqrt(n) < WHITE_NOISE_R2  # nan (a next value that never varies): False
 
     def _build_estimator(self) -> IGMN:
         """The joint IGMN over x = [state (S), Q (A)]."""

@@ -131,7 +131,9 @@ _register("ExtraActionsAcrobot-v1", "Acrobot-v1", lambda env: ExtraActions(env, 
 class PriorOnTaskDimsQIGMN(QIGMN):
     """The defaults with the prior's columns of the last ``n_appended`` dims set to 0."""
 
-    n_appended = 0
+    def __init__(self, *args: Any, n_appended: int, **kwargs: Any) -> None:
+        self.n_appended = n_appended  # before the base class draws the first prior
+        super().__init__(*args, **kwargs)
 
     def _in_state_units(self, weights: np.ndarray) -> np.ndarray:
         weights = super()._in_state_units(weights).copy()
@@ -165,7 +167,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
     env, threshold = _make(env_id)
     if arm == "prior_on_task_dims":
         n = env.observation_space.shape[0] - gym.make(_base_of(env_id)).observation_space.shape[0]
-        model: QIGMN = type("Oracle", (PriorOnTaskDimsQIGMN,), {"n_appended": n})(env, seed=seed)
+        model: QIGMN = PriorOnTaskDimsQIGMN(env, seed=seed, n_appended=n)
     else:
         model = (NoWhiteNoiseQIGMN if arm == "no_white_noise" else QIGMN)(env, seed=seed)
     return arm_row(env_id, arm, seed, model, threshold)
