@@ -30,7 +30,15 @@ from sb3_qigmn.buffers import LIFOReplayBuffer, ReplayOrder, StackContents
 from sb3_qigmn.igmn import all_finite
 from sb3_qigmn.policies import ArrayQPolicy, check_spaces
 
-__all__ = ["StackAlgorithm", "box_bounds", "merge_moments", "next_state_r2", "transition_moments"]
+__all__ = [
+    "StackAlgorithm",
+    "box_bounds",
+    "carry_over_correlation",
+    "merge_moments",
+    "next_state_r2",
+    "row_moments",
+    "transition_moments",
+]
 
 # A bound at or beyond this magnitude is treated as "unbounded" (some envs use float32 max instead of inf).
 _UNBOUNDED = 1e30
@@ -66,7 +74,15 @@ def transition_moments(
     :return: arrays of shape (q,) and (q, q), ``q = 2 d + n_actions``: the mean of ``z`` and the sum over
         the batch of the outer products of ``z - mean``
     """
-    z = np.concatenate([states, np.eye(n_actions)[actions], next_states], axis=1)
+    return row_moments(np.concatenate([states, np.eye(n_actions)[actions], next_states], axis=1))
+
+
+def row_moments(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mean and the co-moment matrix (the sum of the outer products of ``z - mean``) of the rows of ``z``.
+
+    :param z: array of shape (n, q), n >= 1
+    :return: arrays of shape (q,) and (q, q)
+    """
     mean = z.mean(axis=0)
     dev = z - mean
     return mean, dev.T @ dev
@@ -104,6 +120,19 @@ def next_state_r2(comoment: np.ndarray, state_dim: int, n_actions: int) -> tuple
     total = np.diag(comoment)[outputs]
     varies = total > 0.0
     return np.where(varies, explained / np.where(varies, total, 1.0), np.nan), len(inputs)
+
+
+def carry_over_correlation(comoment: np.ndarray, state_dim: int) -> np.ndarray:
+    """Per state dim, the correlation between its value at an episode's end and at the next episode's start,
+    from the co-moment (:func:`row_moments`) of the rows ``[end, start]`` of the episode boundaries seen.
+
+    :param comoment: array of shape (2 * state_dim, 2 * state_dim)
+    :return: array of shape (state_dim,); nan where either value never varies (a start the reset fixes)
+    """
+    ends, starts = np.arange(state_dim), state_dim + np.arange(state_dim)
+    spread = np.diag(comoment)[ends] * np.diag(comoment)[starts]
+    varies = spread > 0.0
+    return np.where(varies, comoment[ends, starts] / np.sqrt(np.where(varies, spread, 1.0)), np.nan)
 
 
 def _next_observations(new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> list[Any]:

@@ -23,8 +23,10 @@ from sb3_qigmn.common import (
     StackAlgorithm,
     bounds_scaling,
     box_bounds,
+    carry_over_correlation,
     merge_moments,
     next_state_r2,
+    row_moments,
     transition_moments,
 )
 from sb3_qigmn.episode_control import (
@@ -64,6 +66,15 @@ UNITS_BAND = 30.0
 # the dim alone: under a balancing controller that flips its push each step, CartPole's velocities have one
 # near 0 (0.06 and -0.05 on the zoo entry's seed 1), while the push explains their change.
 WHITE_NOISE_R2 = 0.25
+# A dim of a Box observation is read as carried over the env's resets while r - 2 / sqrt(m) > CARRY_OVER_R: r the
+# correlation of its value at an episode's end with its value at the next episode's start, over the m episode
+# boundaries seen (QIGMN._carried_over_dims). A reset draws the task afresh, so a dim that keeps its value
+# through one is no part of the task's state: a slowly drifting sensor, a condition of the world. Every suite
+# task resets every dim (r near 0, or a start the reset fixes, whose r is undefined and never counts), so no
+# suite or zoo run meets the rule; 2 / sqrt(m) keeps chance from it (a false read needs r some 2 + sqrt(m) / 2
+# standard errors above 0). Why 0.5: more than half of the dim's spread survives the reset; AR(1) noise of
+# lag-one correlation 0.95 has r near 0.95 and is read after some 10 episodes.
+CARRY_OVER_R = 0.5
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
 _IGMN_KWARGS_SET_BY_QIGMN = {
@@ -193,6 +204,13 @@ class QIGMN(StackAlgorithm):
     # with none seen.
     _transition_moments: tuple[np.ndarray, np.ndarray] | None = None
     _transition_count: int = 0
+    # The mean and co-moment of [end, start] over the episode boundaries seen (an episode's last observation and
+    # the next episode's first, per env; common.row_moments) and their count; None and 0 before any. The dims
+    # the present model learns nothing from (QIGMN._carried_over_dims when it was built), None: every dim.
+    # Class attributes, so a model saved before they existed loads with none seen and learns every dim.
+    _boundary_moments: tuple[np.ndarray, np.ndarray] | None = None
+    _boundary_count: int = 0
+    _unlearned_dims: np.ndarray | None = None
 
     def __init__(
         self,
@@ -436,7 +454,19 @@ class QIGMN(StackAlgorithm):
         return self.prior.draw(self.policy.n_actions, self.policy.state_dim, scaling)  # type: ignore[arg-type]
 
     def _new_model(self) -> None:
-        """Attach a new estimator and a new draw of the prior to the policy (both in reward units)."""
+        """Attach a new estimator and a new draw of the prior to the policy (both in reward units).
+
+        The dims carried over the env's resets (:meth:`_carried_over_dims`) are left out of the new model: it
+        learns nothing from them (they enter its updates as missing entries, so its Q does not depend on
+        them) and its prior has a zero column on them. Why: such a dim barely moves within an episode, and
+        the next one starts where the last ended, so what a model learns from its one episode (the try that
+        just fell) is read off the value the dim had then and has still. CartPole-v1 with 4 dims of AR(1)
+        noise appended (lag-one correlation 0.95) solved 0 of 12 seeds, first-100 mean 19.0: each new model
+        pushed one way; with the rule, ... (docs/research/tuning.md, "Dims carried over resets"). Every dim
+        carried over (no episode boundary resets anything): the rule is off, as there is no task state left.
+        """
+        carried = self._carried_over_dims()
+        self._unlearned_dims = carried if carried.any() and not carried.all() else None
         weights = self._draw_prior()
         if weights is not None:
             # x * 1.0 is x exactly: on a task whose unit is 1 the draw is the prior's own, bit for bit.
@@ -480,6 +510,8 @@ class QIGMN(StackAlgorithm):
             median = float(np.median(widths))
             factors = np.where(widths > UNITS_BAND * median, median / widths, factors)
         factors = np.where(self._white_noise_dims(), 0.0, factors)
+        if self._unlearned_dims is not None:  # carried over resets (_new_model)
+            factors = np.where(self._unlearned_dims, 0.0, factors)
         if np.all(factors == 1.0):
             return weights
         return weights * factors[None, :]
@@ -608,18 +640,55 @@ class QIGMN(StackAlgorithm):
         r2, p = next_state_r2(self._transition_moments[1], dim, self.policy.n_actions)
         return r2 - p / n + 2.0 / np.sqrt(n) < WHITE_NOISE_R2  # nan (a next value that never varies): False
 
+    def _observe_boundaries(self, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        """Add the episode boundaries of a step (each ended env's last observation and its reset's first) to the
+        moments that :meth:`_carried_over_dims` reads (Box observations only, as :meth:`_observe_transitions`).
+
+        :param new_obs: array of shape (n_envs, *obs_shape), the reset's observation where an episode ended
+        :param dones: array of shape (n_envs,)
+        :param infos: the envs' infos, holding ``terminal_observation`` where an episode ended
+        """
+        if not isinstance(self.observation_space, spaces.Box):
+            return
+        ended = [i for i in np.flatnonzero(dones) if infos[i].get("terminal_observation") is not None]
+        if not ended:
+            return
+        ends = np.array([np.asarray(infos[i]["terminal_observation"], dtype=np.float64).reshape(-1) for i in ended])
+        starts = np.asarray(new_obs, dtype=np.float64).reshape(len(dones), -1)[ended]
+        batch = row_moments(np.concatenate([ends, starts], axis=1))
+        if self._boundary_moments is None or self._boundary_moments[0].shape != batch[0].shape:
+            self._boundary_moments, self._boundary_count = batch, len(ended)
+        else:
+            self._boundary_moments = merge_moments(self._boundary_moments, self._boundary_count, batch, len(ended))
+            self._boundary_count += len(ended)
+
+    def _carried_over_dims(self) -> np.ndarray:
+        """Mask (state_dim,) of the dims read as carried over the env's resets: ``r - 2 / sqrt(m) > CARRY_OVER_R``,
+        ``r`` the correlation of the dim's value at an episode's end with the next episode's first, over the
+        ``m`` boundaries seen (a dim the reset fixes, or that never varies, is not carried over). All False
+        before two boundaries."""
+        dim = self.policy.state_dim
+        m = self._boundary_count
+        if self._boundary_moments is None or self._boundary_moments[0].shape[0] != 2 * dim or m < 2:
+            return np.zeros(dim, dtype=bool)
+        r = carry_over_correlation(self._boundary_moments[1], dim)
+        return r - 2.0 / np.sqrt(m) > CARRY_OVER_R  # nan: False
+
     def _build_estimator(self) -> IGMN:
         """The joint IGMN over x = [state (S), Q (A)]."""
         state_dim, n_actions = self.policy.state_dim, self.policy.n_actions
         q_std = self.q_std_ini * self._reward_unit()
         sigma_ini = np.concatenate([self.delta * self._observation_ranges(), np.full(n_actions, q_std)])
         q_dims = np.arange(state_dim, state_dim + n_actions)
+        # The state dims the model reads: all but those it learns nothing from (_new_model), which would
+        # otherwise still weigh in the creation test and the posteriors at their initial statistics.
+        read = np.arange(state_dim) if self._unlearned_dims is None else np.flatnonzero(~self._unlearned_dims)
         return IGMN(
             state_dim + n_actions,
             sigma_ini,
             self.beta,
-            novelty_dims=np.arange(state_dim) if self.novelty == "state" else None,
-            posterior_dims=np.arange(state_dim) if self.posterior == "state" else None,
+            novelty_dims=read if self.novelty == "state" else None,
+            posterior_dims=read if self.posterior == "state" else None,
             alpha_dims=q_dims if self.separate_q_rate else None,
             alpha=float(self.lr_schedule(1.0)) if self.separate_q_rate else 0.1,
             mean_ini=np.concatenate([np.zeros(state_dim), np.full(n_actions, self._initial_q())]),
@@ -790,6 +859,8 @@ class QIGMN(StackAlgorithm):
         on CartPole after the first step, which then costs one comparison.
         """
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+        if dones.any():
+            self._observe_boundaries(new_obs, dones, infos)
         raw = reward if self._vec_normalize_env is None else self._vec_normalize_env.get_original_reward()
         if is_auto(self.reward_scale):
             largest = max(map(abs, raw.tolist()))  # a sixth of np.abs(raw).max()'s cost on one env's reward
@@ -895,6 +966,8 @@ class QIGMN(StackAlgorithm):
             prior_now, prior_next = self.policy.prior_values(states), self.policy.prior_values(next_states)
         x = np.full((n, state_dim + self.policy.n_actions), np.nan)
         x[:, :state_dim] = states
+        if self._unlearned_dims is not None:  # missing entries: the model learns nothing from them (_new_model)
+            x[:, np.flatnonzero(self._unlearned_dims)] = np.nan
         targets = np.empty(n)
         recall, learn = self.igmn.recall, self.igmn.learn
         for i in range(n):

@@ -17,7 +17,8 @@ Each task below is a suite base task seen through one wrapper a user might put o
   (no ``reward_threshold`` nor ``max_episode_steps`` to read; solved at 475).
 
 The noise is drawn from a generator seeded by the env's reset seed, so a run is repeatable. The arms:
-``defaults`` (the package) and ``prior_on_task_dims`` (the defaults with the prior's columns of the
+``defaults`` (the package), ``no_white_noise`` and ``no_carry_over`` (the package without the white-noise
+rule, or without the carry-over rule) and ``prior_on_task_dims`` (the defaults with the prior's columns of the
 appended dims set to 0, as if the prior knew which dims are the task's: on the distractor tasks only).
 
     python docs/research/held_out_uses.py --env sb3_qigmn_research/DistractorCartPole-v1 --seeds 3052-3063
@@ -148,6 +149,13 @@ class NoWhiteNoiseQIGMN(QIGMN):
         return np.zeros(self.policy.state_dim, dtype=bool)
 
 
+class NoCarryOverQIGMN(QIGMN):
+    """The package without the carry-over rule (as before it): no dim is read as carried over the resets."""
+
+    def _carried_over_dims(self) -> np.ndarray:
+        return np.zeros(self.policy.state_dim, dtype=bool)
+
+
 def _make(env_id: str) -> tuple[gym.Env, float | None]:
     """The env of ``env_id`` and its solve threshold."""
     if env_id == "specless/CartPole-v1":
@@ -169,7 +177,8 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
         n = env.observation_space.shape[0] - gym.make(_base_of(env_id)).observation_space.shape[0]
         model: QIGMN = PriorOnTaskDimsQIGMN(env, seed=seed, n_appended=n)
     else:
-        model = (NoWhiteNoiseQIGMN if arm == "no_white_noise" else QIGMN)(env, seed=seed)
+        arms = {"no_white_noise": NoWhiteNoiseQIGMN, "no_carry_over": NoCarryOverQIGMN}
+        model = arms.get(arm, QIGMN)(env, seed=seed)
     return arm_row(env_id, arm, seed, model, threshold)
 
 
@@ -192,7 +201,7 @@ def main() -> None:
         __doc__,
         "sb3_qigmn_research/DistractorCartPole-v1",
         "3052-3063",
-        ["defaults", "no_white_noise", "prior_on_task_dims"],
+        ["defaults", "no_white_noise", "no_carry_over", "prior_on_task_dims"],
     )
 
 
