@@ -1803,3 +1803,130 @@ def test_the_defaults_balance_cartpole_with_white_noise_sensors_appended() -> No
     np.testing.assert_array_equal(model._white_noise_dims(), [False] * 4 + [True] * 4)
     np.testing.assert_array_equal(model.prior_weights_[:, 4:], 0.0)
     assert max(info["r"] for info in model.ep_info_buffer) >= 475.0 and model.frozen_
+
+
+def test_carry_over_correlation_is_the_end_to_start_correlation_and_merges_batch_by_batch() -> None:
+    """Against np.corrcoef of the rows ``[end, start]``, from moments merged over three batches; a start the
+    reset fixes has no correlation (nan)."""
+    from sb3_qigmn.common import carry_over_correlation, merge_moments, row_moments
+
+    rng = np.random.default_rng(0)
+    ends = rng.normal(size=(200, 3))
+    starts = np.c_[rng.normal(size=200), 0.8 * ends[:, 1] + 0.6 * rng.normal(size=200), np.full(200, 2.0)]
+    rows = np.concatenate([ends, starts], axis=1)
+    moments, count = None, 0
+    for part in (slice(0, 1), slice(1, 50), slice(50, 200)):
+        batch = row_moments(rows[part])
+        moments = batch if moments is None else merge_moments(moments, count, batch, len(rows[part]))
+        count += len(rows[part])
+    r = carry_over_correlation(moments[1], 3)
+    for d in range(2):
+        np.testing.assert_allclose(r[d], np.corrcoef(ends[:, d], starts[:, d])[0, 1], rtol=1e-9, atol=1e-12)
+    assert np.isnan(r[2]) and abs(r[0]) < 0.2 and r[1] > 0.7
+
+
+def _boundaries(model: QIGMN, rng: np.random.Generator, n: int, carried: np.ndarray) -> np.ndarray:
+    """Feed ``n`` episode boundaries of 3 dims to ``model``: dim 0 drawn afresh at each reset, dim 1 carried over
+    it (the start is the end plus a little noise), dim 2 fixed by the reset at 0. Returns dim 1's last value."""
+    for _ in range(n):
+        end = np.r_[rng.normal(), carried + 0.1 * rng.normal(), rng.normal()]
+        carried = end[1] + 0.05 * rng.normal()
+        start = np.r_[rng.normal(), carried, 0.0]
+        model._observe_boundaries(start[None, :], np.array([True]), [{"terminal_observation": end}])
+    return carried
+
+
+def test_a_dim_carried_over_resets_is_left_out_of_each_new_model(tmp_path: Path) -> None:
+    """Dim 1 of ``_boundaries`` keeps its value through the resets: after one boundary nothing is read as
+    carried over, after 40 dim 1 is, and the next model learns nothing from it (its Q, recalled directly from
+    the IGMN, is the same at any value of dim 1 after a pass, while it moves with dim 0), it leaves dim 1 out
+    of its creation test and posteriors, and its prior's column of dim 1 is 0. The moments and the mask are
+    saved with the model. On a Discrete observation space nothing is tracked."""
+    model = QIGMN(SpaceEnv(spaces.Box(-np.inf, np.inf, (3,), np.float64), spaces.Discrete(2)), seed=0)
+    rng = np.random.default_rng(0)
+    carried = _boundaries(model, rng, 1, np.array(0.0))
+    assert not model._carried_over_dims().any()
+    _boundaries(model, rng, 39, carried)
+    np.testing.assert_array_equal(model._carried_over_dims(), [False, True, False])
+    assert model._unlearned_dims is None  # the present model was built before: it reads every dim
+    model._new_model()
+    np.testing.assert_array_equal(model._unlearned_dims, [False, True, False])
+    np.testing.assert_array_equal(model.prior_weights_[:, 1], 0.0)
+    assert np.all(model.prior_weights_[:, [0, 2]] != 0.0)
+    np.testing.assert_array_equal(model.igmn.novelty_dims, [0, 2])
+    np.testing.assert_array_equal(model.igmn.posterior_dims, [0, 2])
+    states = rng.normal(size=(30, 3))
+    states[:, 1] = np.linspace(-1.0, 1.0, 30)  # a drift along dim 1 that the Q-targets follow
+    rewards = np.linspace(1.0, -1.0, 30) + states[:, 0]
+    for i in range(30):
+        row = np.r_[states[i], np.nan, np.nan]
+        row[3 + i % 2] = rewards[i]
+        row[1] = np.nan  # as QIGMN's pass hands it (the check below recalls the IGMN without QIGMN)
+        model.igmn.learn(row)
+    probe = np.array([[0.3, -5.0, 0.1], [0.3, 5.0, 0.1], [1.3, 5.0, 0.1]])
+    q = model.igmn.recall(probe, 3)
+    np.testing.assert_allclose(q[0], q[1], rtol=0, atol=1e-9)
+    assert np.all(np.abs(q[2] - q[1]) > 1e-3)
+    model.save(tmp_path / "m")
+    loaded = QIGMN.load(tmp_path / "m")
+    assert loaded._boundary_count == 40
+    np.testing.assert_array_equal(loaded._unlearned_dims, [False, True, False])
+    np.testing.assert_array_equal(loaded._carried_over_dims(), [False, True, False])
+    discrete = QIGMN(SpaceEnv(spaces.Discrete(5), spaces.Discrete(2)), seed=0)
+    discrete._observe_boundaries(np.eye(5)[[0]], np.array([True]), [{"terminal_observation": np.eye(5)[3]}])
+    assert discrete._boundary_moments is None
+
+
+def test_the_pass_hands_the_carried_over_dims_to_the_igmn_as_missing() -> None:
+    """QIGMN's own pass over a stack (``_learn_stack``): in a model built with dim 1 left out, every row the
+    IGMN learns has NaN there and nowhere else in the state; in one built with every dim, no row has."""
+    from sb3_qigmn.buffers import StackContents
+
+    model = QIGMN(SpaceEnv(spaces.Box(-np.inf, np.inf, (3,), np.float64), spaces.Discrete(2)), seed=0)
+    model.set_logger(configure(None, []))
+    rng = np.random.default_rng(1)
+    stack = StackContents(
+        observations=rng.normal(size=(6, 3)),
+        next_observations=rng.normal(size=(6, 3)),
+        actions=rng.integers(0, 2, size=(6, 1)),
+        rewards=np.ones(6),
+        terminated=np.zeros(6, dtype=bool),
+        truncated=np.zeros(6, dtype=bool),
+    )
+    model._observe_rewards(stack.rewards)  # the rewards seen: the pass does not rebuild the empty model
+    for carried in (np.zeros(3, dtype=bool), np.array([False, True, False])):
+        model._carried_over_dims = lambda carried=carried: carried  # type: ignore[method-assign]
+        model._new_model()
+        rows: list[np.ndarray] = []
+        learn = model.igmn.learn
+        model.igmn.learn = lambda x, check_input=True, learn=learn: (rows.append(x.copy()), learn(x, check_input))[1]
+        model._learn_stack(0, stack)
+        np.testing.assert_array_equal(np.isnan(np.array(rows)[:, :3]), np.tile(carried, (6, 1)))
+
+
+def test_the_defaults_balance_cartpole_with_slowly_drifting_sensors_appended() -> None:
+    """Four dims of AR(1) noise appended to CartPole-v1 (lag-one correlation 0.95, unit spread, carried over the
+    resets): the defaults read exactly those as carried over and keep a model that reaches 500 within 15,000
+    steps (seed 1). Without the rule the best of the last 100 episodes there was 121, and nothing was kept
+    (docs/research/held_out_uses.py's ``no_carry_over`` arm). CartPole-v1 itself, whose reset draws every
+    dim afresh, reads none as carried over (without a prior or episode control: many short episodes)."""
+
+    class Drift(gym.ObservationWrapper):
+        def __init__(self, env: gym.Env) -> None:
+            super().__init__(env)
+            low, high = env.observation_space.low, env.observation_space.high
+            self.observation_space = spaces.Box(np.r_[low, [-np.inf] * 4], np.r_[high, [np.inf] * 4], dtype=np.float64)
+            self.rng, self.x = np.random.default_rng(0), np.zeros(4)
+
+        def observation(self, observation: np.ndarray) -> np.ndarray:
+            self.x = 0.95 * self.x + np.sqrt(1.0 - 0.95**2) * self.rng.normal(size=4)
+            return np.r_[observation, self.x]
+
+    model = QIGMN(Drift(gym.make("CartPole-v1")), seed=1).learn(15_000)
+    np.testing.assert_array_equal(model._carried_over_dims(), [False] * 4 + [True] * 4)
+    np.testing.assert_array_equal(model._unlearned_dims, [False] * 4 + [True] * 4)
+    np.testing.assert_array_equal(model.prior_weights_[:, 4:], 0.0)
+    assert max(info["r"] for info in model.ep_info_buffer) >= 475.0 and model.frozen_
+    plain = QIGMN("CartPole-v1", seed=0, prior=None, episode_control=None).learn(2_000)  # short episodes
+    assert plain._boundary_count > 50
+    assert not plain._carried_over_dims().any() and plain._unlearned_dims is None
