@@ -36,6 +36,7 @@ __all__ = [
     "carry_over_correlation",
     "merge_moments",
     "next_state_r2",
+    "own_value_r2",
     "row_moments",
     "transition_moments",
 ]
@@ -120,6 +121,19 @@ def next_state_r2(comoment: np.ndarray, state_dim: int, n_actions: int) -> tuple
     total = np.diag(comoment)[outputs]
     varies = total > 0.0
     return np.where(varies, explained / np.where(varies, total, 1.0), np.nan), len(inputs)
+
+
+def own_value_r2(comoment: np.ndarray, state_dim: int, n_actions: int) -> np.ndarray:
+    """Per state dim, the share of the variance of its next value that a linear function of its own value
+    explains (the squared correlation of ``s_i`` and ``s'_i``), from the co-moment of ``[s, one_hot(a), s']``.
+
+    :param comoment: array of shape (q, q), ``q = 2 * state_dim + n_actions``
+    :return: array of shape (state_dim,); nan where either value never varies
+    """
+    now, nxt = np.arange(state_dim), state_dim + n_actions + np.arange(state_dim)
+    spread = np.diag(comoment)[now] * np.diag(comoment)[nxt]
+    varies = spread > 0.0
+    return np.where(varies, comoment[now, nxt] ** 2 / np.where(varies, spread, 1.0), np.nan)
 
 
 def carry_over_correlation(comoment: np.ndarray, state_dim: int) -> np.ndarray:

@@ -26,6 +26,7 @@ from sb3_qigmn.common import (
     carry_over_correlation,
     merge_moments,
     next_state_r2,
+    own_value_r2,
     row_moments,
     transition_moments,
 )
@@ -73,7 +74,8 @@ WHITE_NOISE_R2 = 0.25
 # task resets every dim (r near 0, or a start the reset fixes, whose r is undefined and never counts), so no
 # suite or zoo run meets the rule; 2 / sqrt(m) keeps chance from it (a false read needs r some 2 + sqrt(m) / 2
 # standard errors above 0). Why 0.5: more than half of the dim's spread survives the reset; AR(1) noise of
-# lag-one correlation 0.95 has r near 0.95 and is read after some 10 episodes.
+# lag-one correlation 0.95 has r near 0.95 and is read after some 10 episodes. A dim that the state and action
+# drive (QIGMN._driven_dims: a robot's position that the reset leaves where it was) is never read so.
 CARRY_OVER_R = 0.5
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
@@ -461,9 +463,10 @@ class QIGMN(StackAlgorithm):
         them) and its prior has a zero column on them. Why: such a dim barely moves within an episode, and
         the next one starts where the last ended, so what a model learns from its one episode (the try that
         just fell) is read off the value the dim had then and has still. CartPole-v1 with 4 dims of AR(1)
-        noise appended (lag-one correlation 0.95) solved 0 of 12 seeds, first-100 mean 19.0: each new model
-        pushed one way; with the rule, ... (docs/research/tuning.md, "Dims carried over resets"). Every dim
-        carried over (no episode boundary resets anything): the rule is off, as there is no task state left.
+        noise appended (lag-one correlation 0.95) solved 0 of 12 fresh seeds, first-100 mean 15.7: each new
+        model pushed one way; with the rule 12 of 12, 316.8 (docs/research/tuning.md, "Dims carried over
+        resets"). Every dim carried over (no episode boundary resets anything): the rule is off, as there is
+        no task state left to read.
         """
         carried = self._carried_over_dims()
         self._unlearned_dims = carried if carried.any() and not carried.all() else None
@@ -665,14 +668,41 @@ class QIGMN(StackAlgorithm):
     def _carried_over_dims(self) -> np.ndarray:
         """Mask (state_dim,) of the dims read as carried over the env's resets: ``r - 2 / sqrt(m) > CARRY_OVER_R``,
         ``r`` the correlation of the dim's value at an episode's end with the next episode's first, over the
-        ``m`` boundaries seen (a dim the reset fixes, or that never varies, is not carried over). All False
-        before two boundaries."""
+        ``m`` boundaries seen (a dim the reset fixes, or that never varies, is not carried over), and not
+        driven by the state and action (:meth:`_driven_dims`). All False before two boundaries."""
         dim = self.policy.state_dim
         m = self._boundary_count
         if self._boundary_moments is None or self._boundary_moments[0].shape[0] != 2 * dim or m < 2:
             return np.zeros(dim, dtype=bool)
         r = carry_over_correlation(self._boundary_moments[1], dim)
-        return r - 2.0 / np.sqrt(m) > CARRY_OVER_R  # nan: False
+        carried = r - 2.0 / np.sqrt(m) > CARRY_OVER_R  # nan: False
+        return carried & ~self._driven_dims() if carried.any() else carried
+
+    def _driven_dims(self) -> np.ndarray:
+        """Mask (state_dim,) of the dims whose next value the other dims and the action foresee beyond its own
+        value: ``partial - (p - 1) / n + 2 / sqrt(n) >= WHITE_NOISE_R2``, ``partial = (R2 - R2_own) / (1 -
+        R2_own)`` the share of what the dim's own value leaves unexplained that least squares on the state
+        and action explains (``R2`` and ``p`` as in :meth:`_white_noise_dims`). All True before the
+        transitions say otherwise (n <= 64, none seen); a next value that never varies counts as driven, one
+        that its own value foresees exactly as not.
+
+        Why (read by :meth:`_carried_over_dims`): an env whose reset leaves part of its state as it was (a
+        robot the reset only gives a new goal) carries over dims that the actions move, and a model without
+        them could not learn the task; a slowly drifting sensor moves on its own.
+        """
+        dim = self.policy.state_dim
+        n = self._transition_count
+        driven = np.ones(dim, dtype=bool)
+        if self._transition_moments is None or self._transition_moments[0].shape[0] != 2 * dim + self.policy.n_actions:
+            return driven
+        if 2.0 / np.sqrt(n) >= WHITE_NOISE_R2:
+            return driven
+        comoment = self._transition_moments[1]
+        r2, p = next_state_r2(comoment, dim, self.policy.n_actions)
+        own = np.nan_to_num(own_value_r2(comoment, dim, self.policy.n_actions), nan=0.0)
+        left = 1.0 - own
+        partial = np.where(left > 1e-12, (r2 - own) / np.where(left > 1e-12, left, 1.0), 0.0)
+        return ~(partial - (p - 1) / n + 2.0 / np.sqrt(n) < WHITE_NOISE_R2)  # nan R2 (never varies): driven
 
     def _build_estimator(self) -> IGMN:
         """The joint IGMN over x = [state (S), Q (A)]."""

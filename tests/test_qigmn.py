@@ -1826,52 +1826,86 @@ def test_carry_over_correlation_is_the_end_to_start_correlation_and_merges_batch
 
 
 def _boundaries(model: QIGMN, rng: np.random.Generator, n: int, carried: np.ndarray) -> np.ndarray:
-    """Feed ``n`` episode boundaries of 3 dims to ``model``: dim 0 drawn afresh at each reset, dim 1 carried over
-    it (the start is the end plus a little noise), dim 2 fixed by the reset at 0. Returns dim 1's last value."""
+    """Feed ``n`` episode boundaries of 4 dims to ``model``: dim 0 drawn afresh at each reset, dims 1 and 3
+    carried over it (the start is the end plus a little noise), dim 2 fixed by the reset at 0. Returns the
+    carried dims' last values (2,)."""
     for _ in range(n):
-        end = np.r_[rng.normal(), carried + 0.1 * rng.normal(), rng.normal()]
-        carried = end[1] + 0.05 * rng.normal()
-        start = np.r_[rng.normal(), carried, 0.0]
+        end = np.r_[rng.normal(), carried[0] + 0.1 * rng.normal(), rng.normal(), carried[1] + 0.1 * rng.normal()]
+        carried = end[[1, 3]] + 0.05 * rng.normal(size=2)
+        start = np.r_[rng.normal(), carried[0], 0.0, carried[1]]
         model._observe_boundaries(start[None, :], np.array([True]), [{"terminal_observation": end}])
     return carried
 
 
-def test_a_dim_carried_over_resets_is_left_out_of_each_new_model(tmp_path: Path) -> None:
-    """Dim 1 of ``_boundaries`` keeps its value through the resets: after one boundary nothing is read as
-    carried over, after 40 dim 1 is, and the next model learns nothing from it (its Q, recalled directly from
-    the IGMN, is the same at any value of dim 1 after a pass, while it moves with dim 0), it leaves dim 1 out
-    of its creation test and posteriors, and its prior's column of dim 1 is 0. The moments and the mask are
-    saved with the model. On a Discrete observation space nothing is tracked."""
-    model = QIGMN(SpaceEnv(spaces.Box(-np.inf, np.inf, (3,), np.float64), spaces.Discrete(2)), seed=0)
+def _drifts(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n transitions of ``_boundaries``' 4 dims and 2 actions: dim 1 drifts on its own (AR(1), 0.95), dims 0 and
+    2 follow the action and dim 0, dim 3 moves with the action (a position the reset does not put back)."""
+    states, actions = rng.normal(size=(n, 4)), rng.integers(0, 2, size=n)
+    push = np.where(actions == 1, 0.3, -0.3)
+    next_states = np.c_[
+        0.5 * states[:, 0] + push + 0.05 * rng.normal(size=n),
+        0.95 * states[:, 1] + np.sqrt(1 - 0.95**2) * rng.normal(size=n),
+        states[:, 2] + 0.2 * states[:, 0] + 0.05 * rng.normal(size=n),
+        states[:, 3] + push + 0.05 * rng.normal(size=n),
+    ]
+    return states, actions, next_states
+
+
+def test_own_value_r2_is_the_squared_correlation_and_the_partial_r2_reads_what_drives_a_dim() -> None:
+    """``own_value_r2`` against np.corrcoef; the partial R^2 beyond a dim's own value (``QIGMN._driven_dims``)
+    reads the autonomous drift (dim 1 of ``_drifts``) as not driven and every other dim as driven."""
+    from sb3_qigmn.common import own_value_r2, transition_moments
+
     rng = np.random.default_rng(0)
-    carried = _boundaries(model, rng, 1, np.array(0.0))
+    states, actions, next_states = _drifts(rng, 400)
+    _, comoment = transition_moments(states, actions, next_states, 2)
+    own = own_value_r2(comoment, 4, 2)
+    for d in range(4):
+        np.testing.assert_allclose(own[d], np.corrcoef(states[:, d], next_states[:, d])[0, 1] ** 2, rtol=1e-9)
+    model = QIGMN(SpaceEnv(spaces.Box(-np.inf, np.inf, (4,), np.float64), spaces.Discrete(2)), seed=0)
+    assert model._driven_dims().all()  # no transition yet
+    model._observe_transitions(states, actions, next_states)
+    np.testing.assert_array_equal(model._driven_dims(), [True, False, True, True])
+
+
+def test_a_dim_carried_over_resets_is_left_out_of_each_new_model(tmp_path: Path) -> None:
+    """Dims 1 and 3 of ``_boundaries`` keep their values through the resets; dim 3 moves with the action, dim 1
+    on its own (``_drifts``). After one boundary nothing is read as carried over, after 40 dim 1 is (dim 3,
+    which the actions move, is not), and the next model learns nothing from it (its Q, recalled directly
+    from the IGMN, is the same at any value of dim 1 after a pass, while it moves with dim 0), it leaves dim
+    1 out of its creation test and posteriors, and its prior's column of dim 1 is 0. The moments and the
+    mask are saved with the model. On a Discrete observation space nothing is tracked."""
+    model = QIGMN(SpaceEnv(spaces.Box(-np.inf, np.inf, (4,), np.float64), spaces.Discrete(2)), seed=0)
+    rng = np.random.default_rng(0)
+    model._observe_transitions(*_drifts(rng, 300))
+    carried = _boundaries(model, rng, 1, np.zeros(2))
     assert not model._carried_over_dims().any()
     _boundaries(model, rng, 39, carried)
-    np.testing.assert_array_equal(model._carried_over_dims(), [False, True, False])
+    np.testing.assert_array_equal(model._carried_over_dims(), [False, True, False, False])
     assert model._unlearned_dims is None  # the present model was built before: it reads every dim
     model._new_model()
-    np.testing.assert_array_equal(model._unlearned_dims, [False, True, False])
+    np.testing.assert_array_equal(model._unlearned_dims, [False, True, False, False])
     np.testing.assert_array_equal(model.prior_weights_[:, 1], 0.0)
-    assert np.all(model.prior_weights_[:, [0, 2]] != 0.0)
-    np.testing.assert_array_equal(model.igmn.novelty_dims, [0, 2])
-    np.testing.assert_array_equal(model.igmn.posterior_dims, [0, 2])
-    states = rng.normal(size=(30, 3))
+    assert np.all(model.prior_weights_[:, [0, 2, 3]] != 0.0)
+    np.testing.assert_array_equal(model.igmn.novelty_dims, [0, 2, 3])
+    np.testing.assert_array_equal(model.igmn.posterior_dims, [0, 2, 3])
+    states = rng.normal(size=(30, 4))
     states[:, 1] = np.linspace(-1.0, 1.0, 30)  # a drift along dim 1 that the Q-targets follow
     rewards = np.linspace(1.0, -1.0, 30) + states[:, 0]
     for i in range(30):
         row = np.r_[states[i], np.nan, np.nan]
-        row[3 + i % 2] = rewards[i]
+        row[4 + i % 2] = rewards[i]
         row[1] = np.nan  # as QIGMN's pass hands it (the check below recalls the IGMN without QIGMN)
         model.igmn.learn(row)
-    probe = np.array([[0.3, -5.0, 0.1], [0.3, 5.0, 0.1], [1.3, 5.0, 0.1]])
-    q = model.igmn.recall(probe, 3)
+    probe = np.array([[0.3, -5.0, 0.1, 0.0], [0.3, 5.0, 0.1, 0.0], [1.3, 5.0, 0.1, 0.0]])
+    q = model.igmn.recall(probe, 4)
     np.testing.assert_allclose(q[0], q[1], rtol=0, atol=1e-9)
     assert np.all(np.abs(q[2] - q[1]) > 1e-3)
     model.save(tmp_path / "m")
     loaded = QIGMN.load(tmp_path / "m")
     assert loaded._boundary_count == 40
-    np.testing.assert_array_equal(loaded._unlearned_dims, [False, True, False])
-    np.testing.assert_array_equal(loaded._carried_over_dims(), [False, True, False])
+    np.testing.assert_array_equal(loaded._unlearned_dims, [False, True, False, False])
+    np.testing.assert_array_equal(loaded._carried_over_dims(), [False, True, False, False])
     discrete = QIGMN(SpaceEnv(spaces.Discrete(5), spaces.Discrete(2)), seed=0)
     discrete._observe_boundaries(np.eye(5)[[0]], np.array([True]), [{"terminal_observation": np.eye(5)[3]}])
     assert discrete._boundary_moments is None
