@@ -1933,7 +1933,12 @@ def test_the_pass_hands_the_carried_over_dims_to_the_igmn_as_missing() -> None:
         model._new_model()
         rows: list[np.ndarray] = []
         learn = model.igmn.learn
-        model.igmn.learn = lambda x, check_input=True, learn=learn: (rows.append(x.copy()), learn(x, check_input))[1]
+
+        def recording(x: np.ndarray, check_input: bool = True, learn: Any = learn, rows: list = rows) -> Any:
+            rows.append(x.copy())
+            return learn(x, check_input)
+
+        model.igmn.learn = recording
         model._learn_stack(0, stack)
         np.testing.assert_array_equal(np.isnan(np.array(rows)[:, :3]), np.tile(carried, (6, 1)))
 

@@ -9,6 +9,8 @@ Each task below is a suite base task seen through one wrapper a user might put o
 - ``SlowDistractor<base>`` (CartPole-v1, Acrobot-v1): 4 dims of AR(1) noise (lag-one correlation 0.95, unit
   spread) appended: foreseeable from themselves, so not white noise, yet saying nothing about the task;
 - ``ConstantDim<base>``: one dim that never varies (0.5, declared in [-1, 1]);
+- ``KeepCartCartPole-v1``: CartPole whose reset leaves the cart where the last episode ended (clipped to
+  [-1.5, 1.5]): a dim of the task carried over the resets, which the actions drive;
 - ``SensorNoise<base>``: N(0, std^2) added to every observed dim (std 0.05 on CartPole, 0.2 on Acrobot),
   the dims then declared unbounded;
 - ``ExtraActions<base>``: more actions than the base has, each one of the base's (CartPole's 2 as 4,
@@ -77,6 +79,27 @@ class SlowNoise(AppendedDims):
         return np.concatenate([np.asarray(observation, dtype=np.float64), self.x])
 
 
+class KeepCart(gym.Wrapper):
+    """CartPole whose reset leaves the cart where the last episode ended (clipped to [-1.5, 1.5]): part of the
+    task's state carried over the reset, which the actions drive."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.last: float | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        observation, info = self.env.reset(seed=seed, options=options)
+        if self.last is not None:
+            self.env.unwrapped.state[0] = np.clip(self.last, -1.5, 1.5)
+            observation = np.array(self.env.unwrapped.state, dtype=np.float32)
+        return observation, info
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        self.last = float(observation[0])
+        return observation, reward, terminated, truncated, info
+
+
 class SensorNoise(gym.ObservationWrapper):
     """Every observed dim plus N(0, std^2) noise, drawn afresh each step; the dims declared unbounded."""
 
@@ -122,6 +145,7 @@ for _base, _n in (("CartPole-v1", 4), ("Acrobot-v1", 4), ("MountainCar-v0", 2)):
     _register(f"Distractor{_base}", _base, lambda env, n=_n: AppendedDims(env, n))
 _register("SlowDistractorCartPole-v1", "CartPole-v1", lambda env: SlowNoise(env, 4, 0.95))
 _register("SlowDistractorAcrobot-v1", "Acrobot-v1", lambda env: SlowNoise(env, 4, 0.95))
+_register("KeepCartCartPole-v1", "CartPole-v1", KeepCart)
 _register("ConstantDimCartPole-v1", "CartPole-v1", lambda env: AppendedDims(env, 1, constant=True))
 _register("SensorNoiseCartPole-v1", "CartPole-v1", lambda env: SensorNoise(env, 0.05))
 _register("SensorNoiseAcrobot-v1", "Acrobot-v1", lambda env: SensorNoise(env, 0.2))
