@@ -1906,6 +1906,8 @@ def test_a_dim_carried_over_resets_is_left_out_of_each_new_model(tmp_path: Path)
     assert loaded._boundary_count == 40
     np.testing.assert_array_equal(loaded._unlearned_dims, [False, True, False, False])
     np.testing.assert_array_equal(loaded._carried_over_dims(), [False, True, False, False])
+    np.testing.assert_array_equal(loaded.igmn.novelty_dims, [0, 2, 3])
+    np.testing.assert_allclose(loaded.igmn.recall(probe, 4), q, rtol=0, atol=1e-12)
     discrete = QIGMN(SpaceEnv(spaces.Discrete(5), spaces.Discrete(2)), seed=0)
     discrete._observe_boundaries(np.eye(5)[[0]], np.array([True]), [{"terminal_observation": np.eye(5)[3]}])
     assert discrete._boundary_moments is None
