@@ -74,7 +74,7 @@ WHITE_NOISE_R2 = 0.25
 # task resets every dim (r near 0, or a start the reset fixes, whose r is undefined and never counts), so no
 # suite or zoo run meets the rule; 2 / sqrt(m) keeps chance from it (a false read needs r some 2 + sqrt(m) / 2
 # standard errors above 0). Why 0.5: more than half of the dim's spread survives the reset; AR(1) noise of
-# lag-one correlation 0.95 has r near 0.95 and is read after some 10 episodes. A dim that the state and action
+# lag-one correlation 0.95 has r near 0.95 and is read after some 20 episodes. A dim that the state and action
 # drive (QIGMN._driven_dims: a robot's position that the reset leaves where it was) is never read so.
 CARRY_OVER_R = 0.5
 
@@ -883,7 +883,7 @@ class QIGMN(StackAlgorithm):
     ) -> None:
         """Store the step; widen the largest reward magnitude seen (``reward_scale="auto"``) and, for the
         episode control, the largest reward; with ``cut_lost_tries``, also add its raw rewards to the
-        episodes' returns.
+        episodes' returns; where an episode ended, add its boundary to those :meth:`_carried_over_dims` reads.
 
         Once a reward > 0 has been seen no try can be cut again (``cut_try``), so the bookkeeping stops:
         on CartPole after the first step, which then costs one comparison.
