@@ -1866,6 +1866,18 @@ def test_own_value_r2_is_the_squared_correlation_and_the_partial_r2_reads_what_d
     assert model._driven_dims().all()  # no transition yet
     model._observe_transitions(states, actions, next_states)
     np.testing.assert_array_equal(model._driven_dims(), [True, False, True, True])
+    # The partial R^2 by direct computation: 1 - SSE(full design) / SSE([1, s_d]), from numpy's lstsq.
+    full = np.c_[np.ones(400), states, actions == 1]
+    scores = []
+    for d in range(4):
+        own_design = np.c_[np.ones(400), states[:, d]]
+        sse = [
+            np.sum((next_states[:, d] - x @ np.linalg.lstsq(x, next_states[:, d], rcond=None)[0]) ** 2)
+            for x in (full, own_design)
+        ]
+        scores.append(1.0 - sse[0] / sse[1] - 4 / 400 + 2 / np.sqrt(400))
+    np.testing.assert_array_equal(model._driven_dims(), np.array(scores) >= 0.25)
+    assert scores[1] < 0.15 and min(scores[0], scores[2], scores[3]) > 0.5
 
 
 def test_a_dim_carried_over_resets_is_left_out_of_each_new_model(tmp_path: Path) -> None:
