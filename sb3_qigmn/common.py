@@ -32,11 +32,13 @@ from sb3_qigmn.policies import ArrayQPolicy, check_spaces
 
 __all__ = [
     "StackAlgorithm",
+    "add_moments",
     "box_bounds",
     "carry_over_correlation",
     "merge_moments",
     "next_state_r2",
     "own_value_r2",
+    "paired_correlation",
     "row_moments",
     "transition_moments",
 ]
@@ -104,6 +106,19 @@ def merge_moments(
     return a[0] + delta * (n_b / n), a[1] + b[1] + np.outer(delta, delta) * (n_a * n_b / n)
 
 
+def add_moments(
+    total: tuple[np.ndarray, np.ndarray] | None, count: int, batch: tuple[np.ndarray, np.ndarray], n: int
+) -> tuple[tuple[np.ndarray, np.ndarray], int]:
+    """A running total of moments (:func:`row_moments`) with a batch of ``n`` rows added; a total that is None or
+    of another width (a new observation space) is replaced by the batch.
+
+    :return: the moments (q,) and (q, q) of every row so far, and their count
+    """
+    if total is None or total[0].shape != batch[0].shape:
+        return batch, n
+    return merge_moments(total, count, batch, n), count + n
+
+
 def next_state_r2(comoment: np.ndarray, state_dim: int, n_actions: int) -> tuple[np.ndarray, int]:
     """Per state dim, the share of the variance of its next value that a linear function of the state and the
     action explains (the R^2 of least squares), from the co-moment of ``[s, one_hot(a), s']``.
@@ -130,10 +145,7 @@ def own_value_r2(comoment: np.ndarray, state_dim: int, n_actions: int) -> np.nda
     :param comoment: array of shape (q, q), ``q = 2 * state_dim + n_actions``
     :return: array of shape (state_dim,); nan where either value never varies
     """
-    now, nxt = np.arange(state_dim), state_dim + n_actions + np.arange(state_dim)
-    spread = np.diag(comoment)[now] * np.diag(comoment)[nxt]
-    varies = spread > 0.0
-    return np.where(varies, comoment[now, nxt] ** 2 / np.where(varies, spread, 1.0), np.nan)
+    return paired_correlation(comoment, np.arange(state_dim), state_dim + n_actions + np.arange(state_dim)) ** 2
 
 
 def carry_over_correlation(comoment: np.ndarray, state_dim: int) -> np.ndarray:
@@ -143,10 +155,20 @@ def carry_over_correlation(comoment: np.ndarray, state_dim: int) -> np.ndarray:
     :param comoment: array of shape (2 * state_dim, 2 * state_dim)
     :return: array of shape (state_dim,); nan where either value never varies (a start the reset fixes)
     """
-    ends, starts = np.arange(state_dim), state_dim + np.arange(state_dim)
-    spread = np.diag(comoment)[ends] * np.diag(comoment)[starts]
+    return paired_correlation(comoment, np.arange(state_dim), state_dim + np.arange(state_dim))
+
+
+def paired_correlation(comoment: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """The correlation of column ``first[i]`` with column ``second[i]``, from a co-moment matrix.
+
+    :param comoment: array of shape (q, q)
+    :param first: int array of shape (k,)
+    :param second: int array of shape (k,)
+    :return: array of shape (k,); nan where either column never varies
+    """
+    spread = np.diag(comoment)[first] * np.diag(comoment)[second]
     varies = spread > 0.0
-    return np.where(varies, comoment[ends, starts] / np.sqrt(np.where(varies, spread, 1.0)), np.nan)
+    return np.where(varies, comoment[first, second] / np.sqrt(np.where(varies, spread, 1.0)), np.nan)
 
 
 def _next_observations(new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> list[Any]:

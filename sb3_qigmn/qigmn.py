@@ -21,10 +21,10 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_qigmn.buffers import ReplayOrder, StackContents
 from sb3_qigmn.common import (
     StackAlgorithm,
+    add_moments,
     bounds_scaling,
     box_bounds,
     carry_over_correlation,
-    merge_moments,
     next_state_r2,
     own_value_r2,
     row_moments,
@@ -621,27 +621,34 @@ class QIGMN(StackAlgorithm):
         if not isinstance(self.observation_space, spaces.Box) or len(states) == 0:
             return
         batch = transition_moments(states, actions, next_states, self.policy.n_actions)
-        if self._transition_moments is None or self._transition_moments[0].shape != batch[0].shape:
-            self._transition_moments, self._transition_count = batch, len(states)
-        else:
-            self._transition_moments = merge_moments(
-                self._transition_moments, self._transition_count, batch, len(states)
-            )
-            self._transition_count += len(states)
+        self._transition_moments, self._transition_count = add_moments(
+            self._transition_moments, self._transition_count, batch, len(states)
+        )
 
     def _white_noise_dims(self) -> np.ndarray:
         """Mask (state_dim,) of the dims read as white noise: ``R2 - p / n + 2 / sqrt(n) < WHITE_NOISE_R2``,
         ``R2`` the share of the dim's next value that a linear function of the state and action explains over
         the ``n`` transitions learned from, ``p`` the regressors (a dim that never varies is not noise).
         All False before any transition, and while ``2 / sqrt(n) >= WHITE_NOISE_R2`` (n <= 64)."""
-        dim = self.policy.state_dim
-        n = self._transition_count
-        if self._transition_moments is None or self._transition_moments[0].shape[0] != 2 * dim + self.policy.n_actions:
-            return np.zeros(dim, dtype=bool)
-        if 2.0 / np.sqrt(n) >= WHITE_NOISE_R2:
-            return np.zeros(dim, dtype=bool)
-        r2, p = next_state_r2(self._transition_moments[1], dim, self.policy.n_actions)
+        fit = self._next_state_fit()
+        if fit is None:
+            return np.zeros(self.policy.state_dim, dtype=bool)
+        _, r2, p, n = fit
         return r2 - p / n + 2.0 / np.sqrt(n) < WHITE_NOISE_R2  # nan (a next value that never varies): False
+
+    def _next_state_fit(self) -> tuple[np.ndarray, np.ndarray, int, int] | None:
+        """What the two rules on the transitions learned from read (:meth:`_white_noise_dims`,
+        :meth:`_driven_dims`): the co-moment of ``[s, one_hot(a), s']``, the per-dim R^2 of least squares and
+        its regressors ``p`` (:func:`next_state_r2`), and the count ``n``. None before any transition of the
+        present spaces, and while the margin ``2 / sqrt(n) >= WHITE_NOISE_R2`` (n <= 64) leaves no dim to read."""
+        dim, n = self.policy.state_dim, self._transition_count
+        moments = self._transition_moments
+        if moments is None or moments[0].shape[0] != 2 * dim + self.policy.n_actions:
+            return None
+        if 2.0 / np.sqrt(n) >= WHITE_NOISE_R2:
+            return None
+        r2, p = next_state_r2(moments[1], dim, self.policy.n_actions)
+        return moments[1], r2, p, n
 
     def _observe_boundaries(self, new_obs: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> None:
         """Add the episode boundaries of a step (each ended env's last observation and its reset's first) to the
@@ -659,11 +666,9 @@ class QIGMN(StackAlgorithm):
         ends = np.array([np.asarray(infos[i]["terminal_observation"], dtype=np.float64).reshape(-1) for i in ended])
         starts = np.asarray(new_obs, dtype=np.float64).reshape(len(dones), -1)[ended]
         batch = row_moments(np.concatenate([ends, starts], axis=1))
-        if self._boundary_moments is None or self._boundary_moments[0].shape != batch[0].shape:
-            self._boundary_moments, self._boundary_count = batch, len(ended)
-        else:
-            self._boundary_moments = merge_moments(self._boundary_moments, self._boundary_count, batch, len(ended))
-            self._boundary_count += len(ended)
+        self._boundary_moments, self._boundary_count = add_moments(
+            self._boundary_moments, self._boundary_count, batch, len(ended)
+        )
 
     def _carried_over_dims(self) -> np.ndarray:
         """Mask (state_dim,) of the dims read as carried over the env's resets: ``r - 2 / sqrt(m) > CARRY_OVER_R``,
@@ -690,16 +695,11 @@ class QIGMN(StackAlgorithm):
         robot the reset only gives a new goal) carries over dims that the actions move, and a model without
         them could not learn the task; a slowly drifting sensor moves on its own.
         """
-        dim = self.policy.state_dim
-        n = self._transition_count
-        driven = np.ones(dim, dtype=bool)
-        if self._transition_moments is None or self._transition_moments[0].shape[0] != 2 * dim + self.policy.n_actions:
-            return driven
-        if 2.0 / np.sqrt(n) >= WHITE_NOISE_R2:
-            return driven
-        comoment = self._transition_moments[1]
-        r2, p = next_state_r2(comoment, dim, self.policy.n_actions)
-        own = np.nan_to_num(own_value_r2(comoment, dim, self.policy.n_actions), nan=0.0)
+        fit = self._next_state_fit()
+        if fit is None:
+            return np.ones(self.policy.state_dim, dtype=bool)
+        comoment, r2, p, n = fit
+        own = np.nan_to_num(own_value_r2(comoment, self.policy.state_dim, self.policy.n_actions), nan=0.0)
         left = 1.0 - own
         partial = np.where(left > 1e-12, (r2 - own) / np.where(left > 1e-12, left, 1.0), 0.0)
         return ~(partial - (p - 1) / n + 2.0 / np.sqrt(n) < WHITE_NOISE_R2)  # nan R2 (never varies): driven
