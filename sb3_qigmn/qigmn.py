@@ -67,15 +67,18 @@ UNITS_BAND = 30.0
 # the dim alone: under a balancing controller that flips its push each step, CartPole's velocities have one
 # near 0 (0.06 and -0.05 on the zoo entry's seed 1), while the push explains their change.
 WHITE_NOISE_R2 = 0.25
-# A dim of a Box observation is read as carried over the env's resets while r - 2 / sqrt(m) > CARRY_OVER_R: r the
-# correlation of its value at an episode's end with its value at the next episode's start, over the m episode
-# boundaries seen (QIGMN._carried_over_dims). A reset draws the task afresh, so a dim that keeps its value
-# through one is no part of the task's state: a slowly drifting sensor, a condition of the world. Every suite
-# task resets every dim (r near 0, or a start the reset fixes, whose r is undefined and never counts), so no
-# suite or zoo run meets the rule; 2 / sqrt(m) keeps chance from it (a false read needs r some 2 + sqrt(m) / 2
-# standard errors above 0). Why 0.5: more than half of the dim's spread survives the reset; AR(1) noise of
-# lag-one correlation 0.95 has r near 0.95 and is read after some 20 episodes. A dim that the state and action
-# drive (QIGMN._driven_dims: a robot's position that the reset leaves where it was) is never read so.
+# A dim of a Box observation is read as carried over the env's resets while the correlation r of its value at an
+# episode's end with its value at the next episode's start, over the m episode boundaries seen, is above
+# CARRY_OVER_R by two standard errors on Fisher's scale: atanh(r) - 2 / sqrt(m - 3) > atanh(CARRY_OVER_R)
+# (QIGMN._carried_over_dims). A reset draws the task afresh, so a dim that keeps its value through one is no part
+# of the task's state: a slowly drifting sensor, a condition of the world. Every suite task resets every dim (r
+# near 0, or a start the reset fixes, whose r is undefined and never counts), so no suite or zoo run meets the
+# rule. Why Fisher's z: atanh(r) has the standard error 1 / sqrt(m - 3) at any correlation, where r's own
+# shrinks as r nears 1, so a dim of r = 0.95 is read after some 6 boundaries (some 20 with the bound
+# r - 2 / sqrt(m)), and each episode played on such a dim is a lost one; under r = 0 a false read still needs
+# atanh(r) some 2 + 0.55 sqrt(m - 3) standard errors above 0. Why 0.5: more than half of the dim's spread
+# survives the reset. A dim that the state and action drive (QIGMN._driven_dims: a robot's position that the
+# reset leaves where it was) is never read so.
 CARRY_OVER_R = 0.5
 
 # IGMN arguments that _build_estimator derives from QIGMN's own hyperparameters, with the one to use instead.
@@ -671,16 +674,19 @@ class QIGMN(StackAlgorithm):
         )
 
     def _carried_over_dims(self) -> np.ndarray:
-        """Mask (state_dim,) of the dims read as carried over the env's resets: ``r - 2 / sqrt(m) > CARRY_OVER_R``,
-        ``r`` the correlation of the dim's value at an episode's end with the next episode's first, over the
-        ``m`` boundaries seen (a dim the reset fixes, or that never varies, is not carried over), and not
-        driven by the state and action (:meth:`_driven_dims`). All False before two boundaries."""
+        """Mask (state_dim,) of the dims read as carried over the env's resets: ``atanh(r) - 2 / sqrt(m - 3) >
+        atanh(CARRY_OVER_R)``, ``r`` the correlation of the dim's value at an episode's end with the next
+        episode's first, over the ``m`` boundaries seen (a dim the reset fixes, or that never varies, is not
+        carried over), and not driven by the state and action (:meth:`_driven_dims`). All False before four
+        boundaries (Fisher's standard error needs m > 3)."""
         dim = self.policy.state_dim
         m = self._boundary_count
-        if self._boundary_moments is None or self._boundary_moments[0].shape[0] != 2 * dim or m < 2:
+        if self._boundary_moments is None or self._boundary_moments[0].shape[0] != 2 * dim or m < 4:
             return np.zeros(dim, dtype=bool)
-        r = carry_over_correlation(self._boundary_moments[1], dim)
-        carried = r - 2.0 / np.sqrt(m) > CARRY_OVER_R  # nan: False
+        # r = +-1 (a start that copies the end) has atanh = +-inf, read as carried over or not; nan: False.
+        with np.errstate(divide="ignore"):
+            z = np.arctanh(np.clip(carry_over_correlation(self._boundary_moments[1], dim), -1.0, 1.0))
+        carried = z - 2.0 / np.sqrt(m - 3) > np.arctanh(CARRY_OVER_R)
         return carried & ~self._driven_dims() if carried.any() else carried
 
     def _driven_dims(self) -> np.ndarray:

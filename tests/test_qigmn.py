@@ -1825,6 +1825,35 @@ def test_carry_over_correlation_is_the_end_to_start_correlation_and_merges_batch
     assert np.isnan(r[2]) and abs(r[0]) < 0.2 and r[1] > 0.7
 
 
+def test_the_carry_over_test_is_fishers_z_two_standard_errors_above_one_half() -> None:
+    """``QIGMN._carried_over_dims`` on streams of m boundaries whose end-to-start correlation is 0 (dim 0),
+    0.95 (dim 1) or 1 (dim 2: the start copies the end), with no dim driven by the state: the mask is
+    ``atanh(r) - 2 / sqrt(m - 3) > atanh(0.5)`` with ``r`` from np.corrcoef, it is all False below four
+    boundaries, chance reads dim 0 on under 2% of 6-boundary streams, and dim 1 is read on over 85% of
+    12-boundary streams (a bound ``r - 2 / sqrt(m) > 0.5`` reads it on none: it would need r > 1.07)."""
+    from sb3_qigmn.common import row_moments
+
+    model = QIGMN(SpaceEnv(spaces.Box(-np.inf, np.inf, (3,), np.float64), spaces.Discrete(2)), seed=0)
+    model._driven_dims = lambda: np.zeros(3, dtype=bool)  # type: ignore[method-assign]
+    rng = np.random.default_rng(0)
+    reads: dict[int, list[np.ndarray]] = {3: [], 6: [], 12: [], 40: []}
+    for m in reads:
+        for _ in range(400):
+            ends = rng.normal(size=(m, 3))
+            starts = np.c_[rng.normal(size=m), 0.95 * ends[:, 1] + np.sqrt(1 - 0.95**2) * rng.normal(size=m), ends[:, 2]]
+            model._boundary_moments, model._boundary_count = row_moments(np.c_[ends, starts]), m
+            mask = model._carried_over_dims()
+            if m > 3:
+                r = np.array([np.corrcoef(ends[:, d], starts[:, d])[0, 1] for d in range(2)])
+                np.testing.assert_array_equal(mask[:2], np.arctanh(r) - 2.0 / np.sqrt(m - 3) > np.arctanh(0.5))
+                assert mask[2]
+            reads[m].append(mask)
+    rate = {m: np.mean(masks, axis=0) for m, masks in reads.items()}
+    np.testing.assert_array_equal(rate[3], 0.0)
+    assert rate[6][0] < 0.02 and rate[40][0] == 0.0
+    assert rate[12][1] > 0.85 and rate[40][1] == 1.0
+
+
 def _boundaries(model: QIGMN, rng: np.random.Generator, n: int, carried: np.ndarray) -> np.ndarray:
     """Feed ``n`` episode boundaries of 4 dims to ``model``: dim 0 drawn afresh at each reset, dims 1 and 3
     carried over it (the start is the end plus a little noise), dim 2 fixed by the reset at 0. Returns the

@@ -20,8 +20,8 @@ Each task below is a suite base task seen through one wrapper a user might put o
 
 The noise is drawn from a generator seeded by the env's reset seed, so a run is repeatable. The arms:
 ``defaults`` (the package), ``no_white_noise`` and ``no_carry_over`` (the package without the white-noise
-rule, or without the carry-over rule), ``fisher_carry_over`` (the carry-over rule read with Fisher's z) and
-``prior_on_task_dims`` (the defaults with the prior's columns of the
+rule, or without the carry-over rule), ``bound_on_r_carry_over`` (the carry-over rule as first adopted: a
+bound on r instead of Fisher's z) and ``prior_on_task_dims`` (the defaults with the prior's columns of the
 appended dims set to 0, as if the prior knew which dims are the task's: on the distractor tasks only).
 
     python docs/research/held_out_uses.py --env sb3_qigmn_research/DistractorCartPole-v1 --seeds 3052-3063
@@ -181,19 +181,18 @@ class NoCarryOverQIGMN(QIGMN):
         return np.zeros(self.policy.state_dim, dtype=bool)
 
 
-class FisherCarryOverQIGMN(QIGMN):
-    """The carry-over rule with Fisher's z: ``atanh(r) - 2 / sqrt(m - 3) > atanh(CARRY_OVER_R)`` (the standard
-    error of a correlation far from 0), instead of ``r - 2 / sqrt(m) > CARRY_OVER_R``."""
+class BoundOnRCarryOverQIGMN(QIGMN):
+    """The carry-over rule as first adopted (commit 587b154): ``r - 2 / sqrt(m) > CARRY_OVER_R`` from two
+    boundaries on, instead of the package's Fisher's z, ``atanh(r) - 2 / sqrt(m - 3) > atanh(CARRY_OVER_R)``."""
 
     def _carried_over_dims(self) -> np.ndarray:
         from sb3_qigmn.common import carry_over_correlation
         from sb3_qigmn.qigmn import CARRY_OVER_R
 
         dim, m = self.policy.state_dim, self._boundary_count
-        if self._boundary_moments is None or self._boundary_moments[0].shape[0] != 2 * dim or m < 4:
+        if self._boundary_moments is None or self._boundary_moments[0].shape[0] != 2 * dim or m < 2:
             return np.zeros(dim, dtype=bool)
-        r = np.clip(carry_over_correlation(self._boundary_moments[1], dim), -0.999999, 0.999999)
-        carried = np.arctanh(r) - 2.0 / np.sqrt(m - 3) > np.arctanh(CARRY_OVER_R)  # nan: False
+        carried = carry_over_correlation(self._boundary_moments[1], dim) - 2.0 / np.sqrt(m) > CARRY_OVER_R
         return carried & ~self._driven_dims() if carried.any() else carried
 
 
@@ -221,7 +220,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
         arms = {
             "no_white_noise": NoWhiteNoiseQIGMN,
             "no_carry_over": NoCarryOverQIGMN,
-            "fisher_carry_over": FisherCarryOverQIGMN,
+            "bound_on_r_carry_over": BoundOnRCarryOverQIGMN,
         }
         model = arms.get(arm, QIGMN)(env, seed=seed)
     return arm_row(env_id, arm, seed, model, threshold)
@@ -246,7 +245,7 @@ def main() -> None:
         __doc__,
         "sb3_qigmn_research/DistractorCartPole-v1",
         "3052-3063",
-        ["defaults", "no_white_noise", "no_carry_over", "fisher_carry_over", "prior_on_task_dims"],
+        ["defaults", "no_white_noise", "no_carry_over", "bound_on_r_carry_over", "prior_on_task_dims"],
     )
 
 
