@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import inspect
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from gymnasium.wrappers import TimeLimit
+from gymnasium.wrappers import NormalizeObservation, TimeLimit
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
 
@@ -957,7 +958,28 @@ class QIGMN(StackAlgorithm):
         self._time_limit = self._read_time_limit()  # here: a loaded model gets its env only now
         if self._last_obs is not last_obs or len(self._episode_return) != self.n_envs:
             self._reset_tries()  # SB3 reset the env (or a new env was set): no episode is under way
+        self._warn_if_observation_units_move()
         return result
+
+    def _warn_if_observation_units_move(self) -> None:
+        """UserWarning when the env rescales the observations by running statistics (``VecNormalize(norm_obs=
+        True)``, gymnasium's ``NormalizeObservation``). A warning, not an error: it trains, but poorly.
+
+        Why: each model is built, tried and kept in the units the observations have while it plays; running
+        statistics move those units under it. CartPole-v1 under ``VecNormalize(norm_obs=True)`` solved 1 of 6
+        seeds, against 10 of 10 raw (docs/research/tuning.md, "Observations in other units, continued").
+        """
+        vec_normalized = self._vec_normalize_env is not None and self._vec_normalize_env.norm_obs
+        wrapped = self.env is not None and any(self.env.env_is_wrapped(NormalizeObservation))
+        if vec_normalized or wrapped:
+            source = "VecNormalize(norm_obs=True)" if vec_normalized else "gymnasium's NormalizeObservation"
+            warnings.warn(
+                f"{source} rescales the observations by running statistics, which move under each QIGMN "
+                "model while it trains and make it learn poorly: use VecNormalize(norm_obs=False) or raw "
+                "observations (obs_range sets the units of unbounded dims)",
+                UserWarning,
+                stacklevel=3,
+            )
 
     # --------------------------------------------------------------- learning
     def train(self, gradient_steps: int, batch_size: int) -> None:

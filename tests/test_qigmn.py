@@ -1528,6 +1528,34 @@ def test_the_defaults_play_the_same_episodes_under_normalized_rewards() -> None:
     assert model._return_bounds() == pytest.approx((0.0, 100.0 * factor), rel=1e-12)  # r in [1, 1], gamma 0.99
 
 
+@pytest.mark.parametrize("wrap", ["VecNormalize", "NormalizeObservation", "norm_obs=False", "none"])
+def test_learn_warns_when_the_observations_are_normalized_by_running_statistics(wrap: str) -> None:
+    """``VecNormalize(norm_obs=True)`` and gymnasium's ``NormalizeObservation`` move the observations' units
+    while the model trains: ``learn`` says so once per call, naming the fix; raw observations, or
+    VecNormalize with ``norm_obs=False``, raise no such warning."""
+    import warnings
+
+    from gymnasium.wrappers import NormalizeObservation
+
+    if wrap == "NormalizeObservation":
+        env = make_vec_env("CartPole-v1", n_envs=1, seed=0, wrapper_class=NormalizeObservation)
+    else:
+        env = make_vec_env("CartPole-v1", n_envs=1, seed=0)
+        if wrap != "none":
+            env = VecNormalize(env, norm_obs=wrap == "VecNormalize", norm_reward=False)
+    model = QIGMN(env, seed=0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model.learn(20)
+    moving = [w for w in caught if "running statistics" in str(w.message)]
+    if wrap in ("VecNormalize", "NormalizeObservation"):
+        assert len(moving) == 1 and issubclass(moving[0].category, UserWarning)
+        assert "norm_obs=False" in str(moving[0].message)
+    else:
+        assert moving == []
+    assert model.num_timesteps == 20  # a warning, not a refusal: training goes on
+
+
 def test_a_new_models_prior_is_drawn_in_the_units_of_the_largest_reward_seen() -> None:
     model = QIGMN(_cartpole_in_units(100.0), seed=0)
     first = model.prior_weights_.copy()  # before any reward: unit 1
@@ -1840,7 +1868,8 @@ def test_the_carry_over_test_is_fishers_z_two_standard_errors_above_one_half() -
     for m in reads:
         for _ in range(400):
             ends = rng.normal(size=(m, 3))
-            starts = np.c_[rng.normal(size=m), 0.95 * ends[:, 1] + np.sqrt(1 - 0.95**2) * rng.normal(size=m), ends[:, 2]]
+            follow = 0.95 * ends[:, 1] + np.sqrt(1 - 0.95**2) * rng.normal(size=m)
+            starts = np.c_[rng.normal(size=m), follow, ends[:, 2]]
             model._boundary_moments, model._boundary_count = row_moments(np.c_[ends, starts]), m
             mask = model._carried_over_dims()
             if m > 3:

@@ -16,7 +16,10 @@ Each task below is a suite base task seen through one wrapper a user might put o
 - ``ExtraActions<base>``: more actions than the base has, each one of the base's (CartPole's 2 as 4,
   Acrobot's 3 as 5);
 - ``specless/CartPole-v1``: CartPole's physics as an instance in a ``TimeLimit`` of 500, with no spec
-  (no ``reward_threshold`` nor ``max_episode_steps`` to read; solved at 475).
+  (no ``reward_threshold`` nor ``max_episode_steps`` to read; solved at 475);
+- gymnasium's own wrappers on CartPole-v1: ``FrameStack2CartPole-v1`` (``FrameStackObservation(env, 2)``),
+  ``StickyActionCartPole-v1`` (``StickyAction(env, 0.25)``), ``NormalizeObservationCartPole-v1`` and
+  ``TimeAwareCartPole-v1``.
 
 The noise is drawn from a generator seeded by the env's reset seed, so a run is repeatable. The arms:
 ``defaults`` (the package), ``no_white_noise`` and ``no_carry_over`` (the package without the white-noise
@@ -39,7 +42,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium.wrappers import TimeLimit
+from gymnasium.wrappers import (
+    FrameStackObservation,
+    NormalizeObservation,
+    StickyAction,
+    TimeAwareObservation,
+    TimeLimit,
+)
 
 from sb3_qigmn import QIGMN
 
@@ -152,6 +161,11 @@ _register("SensorNoiseCartPole-v1", "CartPole-v1", lambda env: SensorNoise(env, 
 _register("SensorNoiseAcrobot-v1", "Acrobot-v1", lambda env: SensorNoise(env, 0.2))
 _register("ExtraActionsCartPole-v1", "CartPole-v1", lambda env: ExtraActions(env, [0, 1, 0, 1]))
 _register("ExtraActionsAcrobot-v1", "Acrobot-v1", lambda env: ExtraActions(env, [0, 1, 2, 2, 0]))
+# gymnasium's own wrappers, as a user would put them on.
+_register("FrameStack2CartPole-v1", "CartPole-v1", lambda env: FrameStackObservation(env, 2))
+_register("StickyActionCartPole-v1", "CartPole-v1", lambda env: StickyAction(env, 0.25))
+_register("NormalizeObservationCartPole-v1", "CartPole-v1", NormalizeObservation)
+_register("TimeAwareCartPole-v1", "CartPole-v1", TimeAwareObservation)
 
 
 class PriorOnTaskDimsQIGMN(QIGMN):
