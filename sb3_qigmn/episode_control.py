@@ -92,7 +92,9 @@ class EpisodeControl:
         "A published cost threshold that no whole try reaches"). But while every reward seen is <= 0, a
         published threshold > 0 gives way at the first return judged: no return can reach it then
         (CartPole with Sutton and Barto's reward, 0 a step and -1 at the fall, keeps the published 475;
-        tuning.md, "A threshold above zero on a task that pays costs"). Needs ``span_tolerance``. None: never.
+        tuning.md, "A threshold above zero on a task that pays costs"). So too, once two returns are judged, a
+        published threshold above the :attr:`return_ceiling` (CartPole-v1's 475 under a 200-step time
+        limit). Needs ``span_tolerance``. None: never.
     """
 
     # The best return reachable, when the algorithm can tell it from what the task publishes and pays (a
@@ -232,6 +234,16 @@ class EpisodeControl:
             if self.freeze_threshold <= 0.0 or self._judged < 1:
                 return None
             reason = f"the published threshold {self.freeze_threshold:.1f} is above any return of rewards <= 0"
+        elif self.return_ceiling is not None and self._judged >= 2 and self.freeze_threshold > self.return_ceiling:
+            # Above the best return reachable (c a step times the time limit): out of reach once two
+            # returns agree on the rate c, without waiting for 20 (CartPole-v1 under a 200-step limit,
+            # fresh seeds 3256-3291: first-100 186.5 against 157.3, last-100 198.8 against 197.9;
+            # tuning.md, "A published threshold above the best return reachable"). Two, not one: any
+            # single episode has some rate, and a task whose rewards vary would read a ceiling from it.
+            reason = (
+                f"the published threshold {self.freeze_threshold:.1f} is above the best return reachable "
+                f"{self.return_ceiling:.1f}"
+            )
         elif self._best >= self.freeze_threshold or self._judged < self.unreached_episodes:
             return None  # reached once (the best of all judged so far), or not yet judged often enough
         else:

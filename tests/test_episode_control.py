@@ -563,6 +563,29 @@ def test_a_threshold_above_zero_on_a_task_that_pays_costs_gives_way_at_the_first
     assert control.threshold == pytest.approx(-0.1)
 
 
+def test_a_threshold_above_the_best_return_reachable_gives_way_at_the_second_return() -> None:
+    """A return ceiling (the algorithm's ``c * time limit``) below the published threshold: out of reach once
+    two returns are judged (CartPole-v1's 475 under a 200-step limit). A ceiling at or above it, or none,
+    waits for the ``unreached_episodes`` returns as before."""
+    for ceiling, gives_way in ((200.0, True), (475.0, False), (500.0, False), (None, False)):
+        control = EpisodeControl(475.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=20)
+        control.return_ceiling = ceiling
+        assert control.give_up_unreached(1.0) is None  # nothing judged yet
+        control.end_episodes([120.0])
+        assert control.give_up_unreached(1.0) is None  # one return: one rate, which any episode has
+        control.end_episodes([150.0])
+        event = control.give_up_unreached(1.0)
+        if gives_way:
+            assert event == EpisodeEvent(
+                "adaptive", "the published threshold 475.0 is above the best return reachable 200.0"
+            )
+            assert control.freeze_threshold is None and len(control._returns) == 0
+            # Afresh, with the ceiling as a return seen: 150 >= 200 - 0.1 * (200 - 150) = 195 fails, 196 holds.
+            assert _one_at_a_time(control, [150.0, 196.0]) == [["restart"], ["frozen"]]
+        else:
+            assert event is None and control.freeze_threshold == 475.0
+
+
 def test_a_threshold_of_zero_or_below_on_a_task_that_pays_costs_stays() -> None:
     for threshold in (0.0, -100.0):
         control = EpisodeControl(

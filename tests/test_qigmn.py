@@ -93,8 +93,9 @@ def _cost_task(goal_at: int | None = None, n_envs: int = 1) -> DummyVecEnv:
 
 
 class FarThresholdEnv(gym.Env):
-    """Pays +1 per step (a task that pays rewards); its spec publishes a ``reward_threshold`` (1000) that
-    no episode of its time limit (5 steps, with ``TimeLimit``) can reach."""
+    """Pays +1 per step, +0.5 in every other episode (a task that pays rewards, with no one rate a step, so
+    QIGMN reads no return ceiling); its spec publishes a ``reward_threshold`` (1000) that no episode of its
+    time limit (5 steps, with ``TimeLimit``) can reach."""
 
     metadata: dict[str, Any] = {"render_modes": []}
     spec = gym.envs.registration.EnvSpec("sb3_qigmn_test/FarThreshold-v0", reward_threshold=1000.0, max_episode_steps=5)
@@ -105,10 +106,11 @@ class FarThresholdEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
+        self.episodes = getattr(self, "episodes", -1) + 1
         return np.zeros(1, np.float32), {}
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
-        return np.zeros(1, np.float32), 1.0, False, False, {}
+        return np.zeros(1, np.float32), 0.5 if self.episodes % 2 else 1.0, False, False, {}
 
 
 class SpaceEnv(gym.Env):
@@ -570,6 +572,23 @@ def test_a_published_threshold_above_zero_gives_way_at_once_on_a_task_that_pays_
         f"QIGMN: adaptive at step {first['l']} (the published threshold 475.0 is above any return of rewards <= 0)"
     )
     assert message in capsys.readouterr().out
+
+
+def test_a_published_threshold_above_the_best_return_reachable_gives_way_after_the_second_episode(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    """CartPole-v1 under a 200-step time limit: +1 a step, so no return exceeds 200 and the published 475 is
+    out of reach; the defaults take the adaptive threshold once two episodes have shown the one rate.
+    Under its own 500-step limit the threshold stays."""
+    model = QIGMN(gym.make("CartPole-v1", max_episode_steps=200), seed=0, verbose=2)
+    model.learn(400)
+    first, second = model.ep_info_buffer[0], model.ep_info_buffer[1]
+    assert model.episode_control.freeze_threshold is None and model.episode_control.return_ceiling == 200.0
+    reason = "the published threshold 475.0 is above the best return reachable 200.0"
+    message = f"QIGMN: adaptive at step {first['l'] + second['l']} ({reason})"
+    assert message in capsys.readouterr().out
+    plain = QIGMN("CartPole-v1", seed=0).learn(300)
+    assert plain.episode_control.return_ceiling == 500.0 and plain.episode_control.freeze_threshold == 475.0
 
 
 def test_a_published_threshold_no_episode_reaches_stays_on_a_task_that_pays_costs() -> None:

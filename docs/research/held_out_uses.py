@@ -19,13 +19,17 @@ Each task below is a suite base task seen through one wrapper a user might put o
   (no ``reward_threshold`` nor ``max_episode_steps`` to read; solved at 475);
 - gymnasium's own wrappers on CartPole-v1: ``FrameStack2CartPole-v1`` (``FrameStackObservation(env, 2)``),
   ``StickyActionCartPole-v1`` (``StickyAction(env, 0.25)``), ``NormalizeObservationCartPole-v1`` and
-  ``TimeAwareCartPole-v1``.
+  ``TimeAwareCartPole-v1``;
+- ``ShortLimitCartPole-v1``: CartPole-v1's physics and published threshold (475) under a 200-step time
+  limit, so the threshold is out of reach.
 
 The noise is drawn from a generator seeded by the env's reset seed, so a run is repeatable. The arms:
 ``defaults`` (the package), ``no_white_noise`` and ``no_carry_over`` (the package without the white-noise
 rule, or without the carry-over rule), ``bound_on_r_carry_over`` (the carry-over rule as first adopted: a
-bound on r instead of Fisher's z) and ``prior_on_task_dims`` (the defaults with the prior's columns of the
-appended dims set to 0, as if the prior knew which dims are the task's: on the distractor tasks only).
+bound on r instead of Fisher's z), ``wait_for_unreached`` (a published threshold above the best return
+reachable gives way only after 20 returns, as before the return-ceiling switch) and
+``prior_on_task_dims`` (the defaults with the prior's columns of the appended dims set to 0, as if the
+prior knew which dims are the task's: on the distractor tasks only).
 
     python docs/research/held_out_uses.py --env sb3_qigmn_research/DistractorCartPole-v1 --seeds 3052-3063
 
@@ -51,6 +55,7 @@ from gymnasium.wrappers import (
 )
 
 from sb3_qigmn import QIGMN
+from sb3_qigmn.episode_control import EpisodeControl, EpisodeEvent
 
 
 class AppendedDims(gym.ObservationWrapper):
@@ -161,6 +166,14 @@ _register("SensorNoiseCartPole-v1", "CartPole-v1", lambda env: SensorNoise(env, 
 _register("SensorNoiseAcrobot-v1", "Acrobot-v1", lambda env: SensorNoise(env, 0.2))
 _register("ExtraActionsCartPole-v1", "CartPole-v1", lambda env: ExtraActions(env, [0, 1, 0, 1]))
 _register("ExtraActionsAcrobot-v1", "Acrobot-v1", lambda env: ExtraActions(env, [0, 1, 2, 2, 0]))
+# CartPole-v1's physics and published threshold (475) under a 200-step time limit: the threshold is out of reach.
+if "sb3_qigmn_research/ShortLimitCartPole-v1" not in gym.registry:
+    gym.register(
+        "sb3_qigmn_research/ShortLimitCartPole-v1",
+        entry_point="gymnasium.envs.classic_control.cartpole:CartPoleEnv",
+        max_episode_steps=200,
+        reward_threshold=475.0,
+    )
 # gymnasium's own wrappers, as a user would put them on.
 _register("FrameStack2CartPole-v1", "CartPole-v1", lambda env: FrameStackObservation(env, 2))
 _register("StickyActionCartPole-v1", "CartPole-v1", lambda env: StickyAction(env, 0.25))
@@ -210,6 +223,27 @@ class BoundOnRCarryOverQIGMN(QIGMN):
         return carried & ~self._driven_dims() if carried.any() else carried
 
 
+class WaitForUnreachedControl(EpisodeControl):
+    """The episode control as before the return-ceiling switch: a published threshold above the best return
+    reachable gives way only once ``unreached_episodes`` returns have missed it."""
+
+    def give_up_unreached(self, max_reward: float) -> EpisodeEvent | None:
+        ceiling, self.return_ceiling = self.return_ceiling, None
+        try:
+            return super().give_up_unreached(max_reward)
+        finally:
+            self.return_ceiling = ceiling
+
+
+class WaitForUnreachedQIGMN(QIGMN):
+    """The package with :class:`WaitForUnreachedControl` as its episode control."""
+
+    def _resolve_episode_control(self) -> None:
+        super()._resolve_episode_control()
+        if self.episode_control is not None:
+            self.episode_control.__class__ = WaitForUnreachedControl
+
+
 def _make(env_id: str) -> tuple[gym.Env, float | None]:
     """The env of ``env_id`` and its solve threshold."""
     if env_id == "specless/CartPole-v1":
@@ -235,6 +269,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
             "no_white_noise": NoWhiteNoiseQIGMN,
             "no_carry_over": NoCarryOverQIGMN,
             "bound_on_r_carry_over": BoundOnRCarryOverQIGMN,
+            "wait_for_unreached": WaitForUnreachedQIGMN,
         }
         model = arms.get(arm, QIGMN)(env, seed=seed)
     return arm_row(env_id, arm, seed, model, threshold)
@@ -259,7 +294,14 @@ def main() -> None:
         __doc__,
         "sb3_qigmn_research/DistractorCartPole-v1",
         "3052-3063",
-        ["defaults", "no_white_noise", "no_carry_over", "bound_on_r_carry_over", "prior_on_task_dims"],
+        [
+            "defaults",
+            "no_white_noise",
+            "no_carry_over",
+            "bound_on_r_carry_over",
+            "wait_for_unreached",
+            "prior_on_task_dims",
+        ],
     )
 
 
