@@ -175,8 +175,9 @@ class EpisodeControl:
         publishes none, at the adaptive threshold; thaw when the returns played frozen fall a tenth of
         the returns' span below it; a new model after every unfrozen episode, and at once when a try on
         a task that pays costs has lost (``cut_lost_tries``); on a task that pays rewards > 0, the
-        adaptive threshold once 20 returns have missed a published one, and on a task that has paid
-        costs only, at once when the published one is > 0 (``unreached_episodes``).
+        adaptive threshold once 20 returns have missed a published one, or once two have when it is
+        above the best return reachable (:attr:`return_ceiling`), and on a task that has paid costs
+        only, at once when the published one is > 0 (``unreached_episodes``).
         Nothing in it is per task.
         """
         return cls(
