@@ -591,6 +591,18 @@ def test_a_published_threshold_above_the_best_return_reachable_gives_way_after_t
     assert plain.episode_control.return_ceiling == 500.0 and plain.episode_control.freeze_threshold == 475.0
 
 
+def test_the_return_ceiling_switch_waits_for_two_judged_returns_with_several_envs() -> None:
+    """With 4 envs a try that began mid-episode is not judged, so episodes end before two returns are
+    judged: the published 475 (above the ceiling of 200) stays until two are, then gives way."""
+    env = make_vec_env(lambda: gym.make("CartPole-v1", max_episode_steps=200), n_envs=4, seed=0)
+    model = QIGMN(env, seed=0).learn(400)
+    control = model.episode_control
+    assert control.return_ceiling == 200.0 and len(model.ep_info_buffer) >= 2
+    assert control._judged < 2 and control.freeze_threshold == 475.0
+    model.learn(2600, reset_num_timesteps=False)
+    assert control._judged >= 2 and control.freeze_threshold is None
+
+
 def test_a_published_threshold_no_episode_reaches_stays_on_a_task_that_pays_costs() -> None:
     model = QIGMN(_cost_task(), seed=0)  # threshold -5, every episode -20 (the goal is never reached)
     model.learn(30 * 20)
