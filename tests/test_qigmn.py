@@ -93,8 +93,8 @@ def _cost_task(goal_at: int | None = None, n_envs: int = 1) -> DummyVecEnv:
 
 
 class FarThresholdEnv(gym.Env):
-    """Pays +1 per step, +0.5 in every other episode (a task that pays rewards, with no one rate a step, so
-    QIGMN reads no return ceiling); its spec publishes a ``reward_threshold`` (1000) that no episode of its
+    """Pays +1 per step, and +0.5 per step in every other episode (a task that pays rewards, with no one rate
+    a step, so QIGMN reads no return ceiling); its spec publishes a ``reward_threshold`` (1000) that no episode of its
     time limit (5 steps, with ``TimeLimit``) can reach."""
 
     metadata: dict[str, Any] = {"render_modes": []}
@@ -103,10 +103,11 @@ class FarThresholdEnv(gym.Env):
     def __init__(self) -> None:
         self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.action_space = spaces.Discrete(2)
+        self.episodes = -1  # counted at each reset: the first episode is 0
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        self.episodes = getattr(self, "episodes", -1) + 1
+        self.episodes += 1
         return np.zeros(1, np.float32), {}
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
