@@ -64,11 +64,14 @@ class EpisodeControl:
         returns seen makes the rule scale-free (a CartPole return and a LunarLander return need no margin
         of their own), and the allowance shrinks as the spell grows, so a model kept on a lucky episode
         whose mean stays below the threshold is left in the end (Gym's 100-episode criterion is then out
-        of its reach; docs/research/tuning.md, "A kept model must hold a published threshold"). With
+        of its reach; docs/research/tuning.md, "A kept model must hold a published threshold"), but not
+        while it lies within twice its standard error of the threshold, ``2 * sd / sqrt(n)`` when that is
+        the larger allowance (a model whose returns are noisy is not left at the first few falls). With
         ``freeze_threshold=None`` it also sets the threshold (above), and the thaw compares the mean of the
         ``n`` returns played frozen with ``best - 2 * sd - span_tolerance * span / sqrt(n)`` (never below
         the mean return of the tries judged while no model was kept), or, with a :attr:`return_ceiling`,
-        with the threshold less ``span_tolerance * span / n ** 0.25``, as a published one; required then. None: off.
+        with the threshold less the published threshold's allowance, as a published one; required then.
+        None: off.
     :param restart_episodes: after this many training episodes in a row that end unfrozen, the algorithm
         discards its estimator and builds a new one (a frozen episode resets the count). None: never.
     :param restart_learns_episode: whether the new model learns the stacks under way (the episode that
@@ -353,7 +356,7 @@ class EpisodeControl:
                 # solved). The fourth root: against sqrt(n), the same solves on the tuning seeds, and a
                 # model is left later, so less of the training return goes to searching (tuning.md, "A kept
                 # model must hold a published threshold, again").
-                floor = self.threshold - self._span_allowance() / len(self._spell) ** 0.25  # type: ignore[operator]
+                floor = self._held_floor()
             else:
                 floor = self._adaptive_floor()
             if spell_mean < floor:
@@ -377,6 +380,27 @@ class EpisodeControl:
         if not self.has_span:
             return None
         return self._best - self._span_allowance()
+
+    def _held_floor(self) -> float:
+        """The thaw bar at a fixed threshold (a published one, or the ceiling's), after ``n`` returns played
+        frozen: ``threshold - max(span_tolerance * span / n ** 0.25, 2 * sd / sqrt(n))``, ``sd`` the std of
+        those returns (ddof 1; the second term from two returns on).
+
+        Why the standard error: the bar is checked after every episode, so a model whose returns are noisy
+        (CartPole under sticky actions: 500 on most episodes, a fall after a few dozen steps on some) was
+        left at the running mean's first dip though it held the threshold on average, and the search that
+        followed earned far less. Twice the standard error of the mean, as the adaptive bar's ``2 * sd``.
+        On tuning seeds 3292-3327, sticky-action CartPole's first-100 mean rose from 218.5 to 302.3 (36
+        seeds, 11 solved against 9); Acrobot's heavy link solved 21 against 22 of 36, CartPole's strong
+        push 35 against 36, MountainCar's strong engine 5 against 4 of 24 (tuning.md, "A kept model's
+        noisy returns"). Returns of little spread (a model that holds CartPole's 500, an Acrobot model
+        within some 20 of its mean) leave the span's share the larger after a few episodes.
+        """
+        n = len(self._spell)
+        allowance = self._span_allowance() / n**0.25
+        if n > 1:
+            allowance = max(allowance, 2.0 * float(np.std(self._spell, ddof=1)) / math.sqrt(n))
+        return self.threshold - allowance  # type: ignore[operator]
 
     def _adaptive_floor(self) -> float:
         """The thaw bar without a published threshold, after ``n`` returns played frozen.

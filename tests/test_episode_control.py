@@ -181,6 +181,42 @@ def test_a_model_that_holds_the_threshold_on_average_is_kept_for_good() -> None:
     assert control.frozen
 
 
+def _held_floors(threshold: float, span: float, spell: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    """By hand, after each return of ``spell``: the spell mean and the bar at a fixed threshold,
+    ``threshold - max(0.1 * span / n ** 0.25, 2 * sd / sqrt(n))`` (sd with ddof 1, from two returns on)."""
+    means, floors = [], []
+    for n in range(1, len(spell) + 1):
+        head = spell[:n]
+        error = 2.0 * float(np.std(head, ddof=1)) / math.sqrt(n) if n > 1 else 0.0
+        means.append(float(np.mean(head)))
+        floors.append(threshold - max(0.1 * span / n**0.25, error))
+    return np.array(means), np.array(floors)
+
+
+def test_the_held_bar_allows_twice_the_standard_error_of_a_noisy_spell() -> None:
+    # Sticky-action CartPole: a kept model returns 500 on most episodes and falls early on some. Frozen at
+    # 500 after a 9 (span 491), it plays a fall in every fourth episode (mean 388.75 a block): below 475 on
+    # average, so it is left in the end, but not at the running mean's first dips.
+    spell = [500.0, 500.0, 500.0, 55.0] * 25
+    means, floors = _held_floors(475.0, 491.0, spell)
+    n_thaw = int(np.argmax(means < floors)) + 1
+    span_only = 475.0 - 49.1 / np.arange(1, len(spell) + 1) ** 0.25
+    n_span_only = int(np.argmax(means < span_only)) + 1
+    assert n_span_only == 4 and n_thaw > 4 * n_span_only  # the term this test is about changes the decision
+    control = EpisodeControl(475.0, freeze_window=1, span_tolerance=0.1)
+    assert _one_at_a_time(control, [9.0, 500.0]) == [[], ["frozen"]]
+    assert _one_at_a_time(control, spell[:n_thaw]) == [[]] * (n_thaw - 1) + [["unfrozen"]]
+    # A spell of little spread is judged by the span's share, as before: 450s and 460s leave at the n
+    # computed here (37: a mean of 454.86 below 475 - 49.1 / 37 ** 0.25 = 455.09; 455.0 above 454.96 at 36).
+    steady = [450.0, 460.0] * 150
+    means, floors = _held_floors(475.0, 491.0, steady)
+    n_steady = int(np.argmax(means < floors)) + 1
+    assert n_steady == 37 and floors[n_steady - 1] == (475.0 - 49.1 / np.arange(1, 301) ** 0.25)[n_steady - 1]
+    control = EpisodeControl(475.0, freeze_window=1, span_tolerance=0.1)
+    _one_at_a_time(control, [9.0, 500.0])
+    assert _one_at_a_time(control, steady[:n_steady]) == [[]] * (n_steady - 1) + [["unfrozen"]]
+
+
 def test_adaptive_threshold_by_hand() -> None:
     control = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
     assert control.threshold is None
@@ -246,28 +282,29 @@ def test_a_return_ceiling_counts_as_a_return_seen_at_the_adaptive_threshold() ->
     assert _one_at_a_time(plain, [20.0, 300.0]) == [["restart"], ["frozen"]]
     # 460 lies within a tenth of the span of the ceiling: kept.
     assert _one_at_a_time(control, [460.0]) == [["frozen"]]
-    # The thaw holds the ceiling's threshold as a published one: 452 - 48 / n ** 0.25, whatever the spread.
+    # The thaw holds the ceiling's threshold as a published one: 452 - max(48 / n ** 0.25, 2 sd / sqrt(n)).
     # 420, the first return played frozen (the freezing 460 is not in the spell), is above 452 - 48: kept.
     assert _one_at_a_time(control, [420.0]) == [[]]
     spell = [420.0]
     while True:  # then 415s: left at the first n where the mean falls below the floor, computed here
         spell.append(415.0)
-        floor = 452.0 - 48.0 / len(spell) ** 0.25
+        floor = 452.0 - max(48.0 / len(spell) ** 0.25, 2.0 * float(np.std(spell, ddof=1)) / math.sqrt(len(spell)))
         expected = [["unfrozen", "restart"]] if np.mean(spell) < floor else [[]]
         assert _one_at_a_time(control, [415.0]) == expected, len(spell)
         if expected != [[]]:
             break
         assert len(spell) < 200
     assert len(spell) > 2  # not at once: the allowance closes in with the spell
-    # The spread no longer lowers the bar: after 480, 350, 350 the ceiling's control leaves the model
-    # (mean 393.3 below 452 - 48 / 3 ** 0.25 = 415.5), where the bar best - 2 sd - span / 10 / sqrt(n)
-    # of a control without a ceiling (480 - 150.1 - 26.6 = 303.3) keeps it.
+    # The spread lowers the bar by its standard error only, not by 2 sd: after 480, 350, 350, 350 the
+    # ceiling's control leaves the model (mean 382.5 below 452 - max(48 / 4 ** 0.25, 2 * 65 / 2) = 387.0;
+    # after three, 393.3 against 452 - 86.7 = 365.3), where the bar best - 2 sd - span / 10 / sqrt(n) of a
+    # control without a ceiling (480 - 130 - 23 = 327) keeps it.
     held = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
     held.return_ceiling = 500.0
     plain = EpisodeControl(None, freeze_window=1, span_tolerance=0.1, restart_episodes=1)
     assert _one_at_a_time(held, [20.0, 460.0]) == _one_at_a_time(plain, [20.0, 460.0]) == [["restart"], ["frozen"]]
-    assert _one_at_a_time(held, [480.0, 350.0, 350.0]) == [[], [], ["unfrozen", "restart"]]
-    assert _one_at_a_time(plain, [480.0, 350.0, 350.0]) == [[], [], []]
+    assert _one_at_a_time(held, [480.0, 350.0, 350.0, 350.0]) == [[], [], [], ["unfrozen", "restart"]]
+    assert _one_at_a_time(plain, [480.0, 350.0, 350.0, 350.0]) == [[], [], [], []]
 
 
 def test_a_return_ceiling_leaves_a_published_threshold_alone() -> None:
