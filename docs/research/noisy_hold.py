@@ -76,13 +76,15 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
     env_id, arm, seed = job
     import held_out_uses  # noqa: F401  (registers its tasks)
     import torch
-    from generality import register_tasks
+    from generality import BY_ID, TUNING_BY_ID, register_tasks
     from held_out_uses import _make
     from several_envs import arm_row
 
     torch.set_num_threads(1)
     register_tasks()
     env, threshold = _make(env_id)
+    if threshold is None and env_id in {**BY_ID, **TUNING_BY_ID}:  # a variant that publishes none: its base's
+        threshold = {**BY_ID, **TUNING_BY_ID}[env_id].threshold
     arms = {"span_only_hold": SpanOnlyHoldQIGMN, "one_standard_error_hold": OneStandardErrorHoldQIGMN}
     model = arms.get(arm, QIGMN)(env, seed=seed)
     return arm_row(env_id, arm, seed, model, threshold)
