@@ -18,8 +18,8 @@ Each task below is a suite base task seen through one wrapper a user might put o
 - ``specless/CartPole-v1``: CartPole's physics as an instance in a ``TimeLimit`` of 500, with no spec
   (no ``reward_threshold`` nor ``max_episode_steps`` to read; solved at 475);
 - gymnasium's own wrappers on CartPole-v1: ``FrameStack2CartPole-v1`` (``FrameStackObservation(env, 2)``),
-  ``StickyActionCartPole-v1`` (``StickyAction(env, 0.25)``), ``NormalizeObservationCartPole-v1`` and
-  ``TimeAwareCartPole-v1``;
+  ``StickyActionCartPole-v1`` (``StickyAction(env, 0.25)``; also ``StickyActionAcrobot-v1``),
+  ``NormalizeObservationCartPole-v1`` and ``TimeAwareCartPole-v1``;
 - ``ShortLimitCartPole-v1``: CartPole-v1's physics and published threshold (475) under a 200-step time
   limit, so the threshold is out of reach.
 
@@ -177,6 +177,7 @@ if "sb3_qigmn_research/ShortLimitCartPole-v1" not in gym.registry:
 # gymnasium's own wrappers, as a user would put them on.
 _register("FrameStack2CartPole-v1", "CartPole-v1", lambda env: FrameStackObservation(env, 2))
 _register("StickyActionCartPole-v1", "CartPole-v1", lambda env: StickyAction(env, 0.25))
+_register("StickyActionAcrobot-v1", "Acrobot-v1", lambda env: StickyAction(env, 0.25))
 _register("NormalizeObservationCartPole-v1", "CartPole-v1", NormalizeObservation)
 _register("TimeAwareCartPole-v1", "CartPole-v1", TimeAwareObservation)
 
