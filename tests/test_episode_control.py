@@ -295,7 +295,7 @@ def test_a_return_ceiling_counts_as_a_return_seen_at_the_adaptive_threshold() ->
             break
         assert len(spell) < 200
     assert len(spell) > 2  # not at once: the allowance closes in with the spell
-    # The spread lowers the bar by its standard error only, not by 2 sd: after 480, 350, 350, 350 the
+    # The spread lowers the bar by twice the mean's standard error, not by 2 sd: after 480, 350, 350, 350 the
     # ceiling's control leaves the model (mean 382.5 below 452 - max(48 / 4 ** 0.25, 2 * 65 / 2) = 387.0;
     # after three, 393.3 against 452 - 86.7 = 365.3), where the bar best - 2 sd - span / 10 / sqrt(n) of a
     # control without a ceiling (480 - 130 - 23 = 327) keeps it.
