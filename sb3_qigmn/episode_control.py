@@ -24,7 +24,7 @@ __all__ = ["EpisodeControl", "EpisodeEvent", "RandomPrior", "as_episode_control"
 class EpisodeEvent:
     """What :meth:`EpisodeControl.end_episodes` decided: ``kind`` and why (for the verbose log)."""
 
-    kind: Literal["frozen", "unfrozen", "restart", "adaptive"]
+    kind: Literal["frozen", "unfrozen", "restart", "adaptive", "published"]
     reason: str
 
 
@@ -138,6 +138,7 @@ class EpisodeControl:
         self._judged = 0  # training returns judged so far (unreached_episodes)
         self._search_sum = 0.0  # sum and count of the returns judged while no model was kept (_adaptive_floor)
         self._search_n = 0
+        self._given_up_for_ceiling: float | None = None  # the published threshold given up below a ceiling
 
     def _check_parameters(self) -> None:
         """ValueError naming the first bad argument."""
@@ -229,6 +230,8 @@ class EpisodeControl:
 
         :param max_reward: the largest raw reward seen so far (-inf before any)
         """
+        if self._given_up_for_ceiling is not None and self.return_ceiling is None:
+            return self._restore_published()
         if self.unreached_episodes is None or self.freeze_threshold is None:
             return None
         if max_reward <= 0.0:
@@ -248,6 +251,7 @@ class EpisodeControl:
                 f"the published threshold {self.freeze_threshold:.1f} is above the best return reachable "
                 f"{self.return_ceiling:.1f}"
             )
+            self._given_up_for_ceiling = self.freeze_threshold
         elif self._best >= self.freeze_threshold or self._judged < self.unreached_episodes:
             return None  # reached once (the best of all judged so far), or not yet judged often enough
         else:
@@ -258,6 +262,22 @@ class EpisodeControl:
         self._best, self._worst = -math.inf, math.inf
         self._search_sum, self._search_n = 0.0, 0
         return EpisodeEvent("adaptive", reason)
+
+    def _restore_published(self) -> EpisodeEvent:
+        """The published threshold given up below a return ceiling comes back once the ceiling is unknown.
+
+        Why: that switch rests on the ceiling, a reading of the episodes so far (the same reward every step),
+        and an episode paid otherwise (a bonus when the time limit ends it) shows the reading was wrong, so
+        the threshold may be in reach after all. Left at the adaptive threshold, whose bar allows twice the
+        returns' spread, a model that earns the bonus now and then was kept for good below the published
+        threshold (CartPole under a 200-step limit, +100 at the limit, threshold 250; tuning.md, "A
+        published threshold given up below a ceiling that proved wrong"). The model kept now, if any,
+        stays kept and is judged against the published threshold from its next return on.
+        """
+        threshold, self._given_up_for_ceiling = self._given_up_for_ceiling, None
+        self.freeze_threshold, self._spell = threshold, []
+        self._returns.clear()
+        return EpisodeEvent("published", f"the published threshold {threshold:.1f} again: the episodes show no ceiling")
 
     def cut_try(self, try_return: float, max_reward: float) -> EpisodeEvent | None:
         """A ``"restart"`` event when the try under way has lost (``cut_lost_tries``), else None.
@@ -320,6 +340,7 @@ class EpisodeControl:
             "_judged": 0,
             "_search_sum": 0.0,
             "_search_n": 0,
+            "_given_up_for_ceiling": None,
         }
         self.__dict__.update({**defaults, **state})
 

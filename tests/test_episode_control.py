@@ -623,6 +623,48 @@ def test_a_threshold_above_the_best_return_reachable_gives_way_at_the_second_ret
             assert event is None and control.freeze_threshold == 475.0
 
 
+def test_a_threshold_given_up_below_a_ceiling_comes_back_when_the_ceiling_proves_wrong() -> None:
+    """+1 a step under a 200-step limit reads a ceiling of 200, below a published 250; an episode paid
+    otherwise (300: a bonus at the limit) makes the ceiling unknown, and the published threshold comes back.
+    A ceiling that stays known, or a switch for another reason, is left as it was."""
+    control = EpisodeControl(250.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=20)
+    control.return_ceiling = 200.0
+    control.end_episodes([120.0])
+    control.end_episodes([150.0])
+    assert control.give_up_unreached(1.0) is not None and control.freeze_threshold is None
+    assert control.give_up_unreached(1.0) is None  # the ceiling still known: the adaptive threshold stays
+    # 300 breaks the rate (the algorithm then reads no ceiling): kept at the adaptive threshold (the best).
+    control.return_ceiling = None
+    assert _one_at_a_time(control, [150.0, 300.0]) == [["restart"], ["frozen"]]
+    event = control.give_up_unreached(1.0)
+    assert event == EpisodeEvent("published", "the published threshold 250.0 again: the episodes show no ceiling")
+    assert control.freeze_threshold == 250.0 and control.frozen and control._spell == []
+    assert control.give_up_unreached(1.0) is None  # once: 300 reached it, so it is not given up again
+    # Judged against 250 from here: a model that earns 300 now and then and 190 else (mean 217.5) is left
+    # (by hand: at 12, the first n where the spell mean falls below 250 - max(0.1 * 150 / n ** 0.25,
+    # 2 sd / sqrt(n)), span 300 - 150), where the adaptive bar 300 - 2 sd - 0.1 * 150 / sqrt(n) stays below
+    # the spell mean and would keep it for good.
+    spell = [300.0, 190.0, 190.0, 190.0] * 10
+    means, floors = _held_floors(250.0, 150.0, spell)
+    adaptive = [300.0 - 2.0 * np.std(spell[:n], ddof=1) - 15.0 / math.sqrt(n) for n in range(2, len(spell) + 1)]
+    assert all(bar < mean for bar, mean in zip(adaptive, means[1:]))
+    n_thaw = int(np.argmax(means < floors)) + 1
+    assert n_thaw == 12
+    assert _one_at_a_time(control, spell[:n_thaw]) == [[]] * (n_thaw - 1) + [["unfrozen", "restart"]]
+    # A switch at 20 returns that never reached the threshold is not undone by a ceiling that is unknown.
+    other = EpisodeControl(475.0, freeze_window=1, span_tolerance=0.1, restart_episodes=1, unreached_episodes=2)
+    other.end_episodes([10.0])
+    other.end_episodes([20.0])
+    assert other.give_up_unreached(1.0) is not None and other.freeze_threshold is None
+    assert other.give_up_unreached(1.0) is None and other.freeze_threshold is None
+    # Pickled before this rule: nothing to restore.
+    state = copy.deepcopy(control.__dict__)
+    del state["_given_up_for_ceiling"]
+    old = EpisodeControl.__new__(EpisodeControl)
+    old.__setstate__(state)
+    assert old._given_up_for_ceiling is None
+
+
 def test_a_threshold_of_zero_or_below_on_a_task_that_pays_costs_stays() -> None:
     for threshold in (0.0, -100.0):
         control = EpisodeControl(

@@ -21,15 +21,19 @@ Each task below is a suite base task seen through one wrapper a user might put o
   ``StickyActionCartPole-v1`` (``StickyAction(env, 0.25)``; also ``StickyActionAcrobot-v1``),
   ``NormalizeObservationCartPole-v1`` and ``TimeAwareCartPole-v1``;
 - ``ShortLimitCartPole-v1``: CartPole-v1's physics and published threshold (475) under a 200-step time
-  limit, so the threshold is out of reach.
+  limit, so the threshold is out of reach;
+- ``BonusAtLimitCartPole-v1``: CartPole-v1 under a 200-step limit that pays +100 more when the limit ends
+  the episode, threshold 250: until a try reaches the limit its returns read a ceiling of 200, below the
+  threshold, though 300 is reachable.
 
 The noise is drawn from a generator seeded by the env's reset seed, so a run is repeatable. The arms:
 ``defaults`` (the package), ``no_white_noise`` and ``no_carry_over`` (the package without the white-noise
 rule, or without the carry-over rule), ``bound_on_r_carry_over`` (the carry-over rule as first adopted: a
 bound on r instead of Fisher's z), ``wait_for_unreached`` (a published threshold above the best return
-reachable gives way only after 20 returns, as before the return-ceiling switch) and
-``prior_on_task_dims`` (the defaults with the prior's columns of the appended dims set to 0, as if the
-prior knew which dims are the task's: on the distractor tasks only).
+reachable gives way only after 20 returns, as before the return-ceiling switch),
+``no_restore_published`` (a threshold given up below a ceiling stays given up when the ceiling proves
+wrong, as before the restore) and ``prior_on_task_dims`` (the defaults with the prior's columns of the
+appended dims set to 0, as if the prior knew which dims are the task's: on the distractor tasks only).
 
     python docs/research/held_out_uses.py --env sb3_qigmn_research/DistractorCartPole-v1 --seeds 3052-3063
 
@@ -145,6 +149,20 @@ class ExtraActions(gym.ActionWrapper):
         return self.mapping[int(action)]
 
 
+class BonusAtLimit(gym.Wrapper):
+    """A reward of ``bonus`` more on the step where the time limit ends the episode (the pole still up)."""
+
+    def __init__(self, env: gym.Env, bonus: float) -> None:
+        super().__init__(env)
+        self.bonus = bonus
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        if truncated and not terminated:
+            reward = float(reward) + self.bonus
+        return observation, reward, terminated, truncated, info
+
+
 def _register(name: str, base: str, wrap: Any) -> None:
     env_id = f"sb3_qigmn_research/{name}"
     if env_id not in gym.registry:
@@ -173,6 +191,15 @@ if "sb3_qigmn_research/ShortLimitCartPole-v1" not in gym.registry:
         entry_point="gymnasium.envs.classic_control.cartpole:CartPoleEnv",
         max_episode_steps=200,
         reward_threshold=475.0,
+    )
+# +1 a step and +100 when the 200-step limit ends the episode, threshold 250: until a try first reaches the
+# limit, the returns read a ceiling of 200, below the threshold (the risk of the return-ceiling switch).
+if "sb3_qigmn_research/BonusAtLimitCartPole-v1" not in gym.registry:
+    gym.register(
+        "sb3_qigmn_research/BonusAtLimitCartPole-v1",
+        entry_point=lambda **kwargs: BonusAtLimit(gym.make("CartPole-v1", max_episode_steps=200, **kwargs), 100.0),
+        max_episode_steps=None,
+        reward_threshold=250.0,
     )
 # gymnasium's own wrappers, as a user would put them on.
 _register("FrameStack2CartPole-v1", "CartPole-v1", lambda env: FrameStackObservation(env, 2))
@@ -245,6 +272,25 @@ class WaitForUnreachedQIGMN(QIGMN):
             self.episode_control.__class__ = WaitForUnreachedControl
 
 
+class NoRestoreControl(EpisodeControl):
+    """The episode control as before the restore: a published threshold given up below a return ceiling
+    stays given up when a later episode shows that ceiling was wrong."""
+
+    def give_up_unreached(self, max_reward: float) -> EpisodeEvent | None:
+        event = super().give_up_unreached(max_reward)
+        self._given_up_for_ceiling = None
+        return event
+
+
+class NoRestoreQIGMN(QIGMN):
+    """The package with :class:`NoRestoreControl` as its episode control."""
+
+    def _resolve_episode_control(self) -> None:
+        super()._resolve_episode_control()
+        if self.episode_control is not None:
+            self.episode_control.__class__ = NoRestoreControl
+
+
 def _make(env_id: str) -> tuple[gym.Env, float | None]:
     """The env of ``env_id`` and its solve threshold."""
     if env_id == "specless/CartPole-v1":
@@ -271,6 +317,7 @@ def run(job: tuple[str, str, int]) -> dict[str, Any]:
             "no_carry_over": NoCarryOverQIGMN,
             "bound_on_r_carry_over": BoundOnRCarryOverQIGMN,
             "wait_for_unreached": WaitForUnreachedQIGMN,
+            "no_restore_published": NoRestoreQIGMN,
         }
         model = arms.get(arm, QIGMN)(env, seed=seed)
     return arm_row(env_id, arm, seed, model, threshold)
@@ -301,6 +348,7 @@ def main() -> None:
             "no_carry_over",
             "bound_on_r_carry_over",
             "wait_for_unreached",
+            "no_restore_published",
             "prior_on_task_dims",
         ],
     )
