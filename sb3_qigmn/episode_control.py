@@ -97,7 +97,8 @@ class EpisodeControl:
         (CartPole with Sutton and Barto's reward, 0 a step and -1 at the fall, keeps the published 475;
         tuning.md, "A threshold above zero on a task that pays costs"). So too, once two returns are judged, a
         published threshold above the :attr:`return_ceiling` (CartPole-v1's 475 under a 200-step time
-        limit). Needs ``span_tolerance``. None: never.
+        limit); that one comes back once an episode shows the ceiling was wrong (:meth:`_restore_published`).
+        Needs ``span_tolerance``. None: never.
     """
 
     # The best return reachable, when the algorithm can tell it from what the task publishes and pays (a
