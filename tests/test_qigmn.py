@@ -592,6 +592,49 @@ def test_a_published_threshold_above_the_best_return_reachable_gives_way_after_t
     assert plain.episode_control.return_ceiling == 500.0 and plain.episode_control.freeze_threshold == 475.0
 
 
+class BonusAtLimitEnv(gym.Env):
+    """Pays +1 a step; its episodes end (terminated) after 3 and 4 steps, then run to the 10-step time limit,
+    where the last step pays +100 more. Its spec publishes 50: above the 10 that the first two episodes read
+    as the best return reachable, below the 110 a whole episode can return."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    spec = gym.envs.registration.EnvSpec("sb3_qigmn_test/BonusAtLimit-v0", reward_threshold=50.0, max_episode_steps=10)
+
+    def __init__(self) -> None:
+        self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.action_space = spaces.Discrete(2)
+        self.episodes = -1  # counted at each reset: the first episode is 0
+        self.t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.episodes, self.t = self.episodes + 1, 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.t += 1
+        terminated = self.episodes < 2 and self.t == 3 + self.episodes
+        reward = 1.0 + (100.0 if self.t == 10 else 0.0)
+        return np.zeros(1, np.float32), reward, terminated, False, {}
+
+
+def test_a_threshold_given_up_below_a_ceiling_comes_back_when_an_episode_shows_none(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    """The first two episodes (3 and 4, one reward a step) read a ceiling of 10, below the published 50, so
+    the threshold gives way; the third returns 110 at the time limit, the ceiling is then unknown, and the
+    published threshold comes back at the end of that episode."""
+    model = QIGMN(make_vec_env(lambda: TimeLimit(BonusAtLimitEnv(), 10)), seed=0, verbose=2)
+    model.learn(7)  # the first two episodes
+    assert model.episode_control.freeze_threshold is None and model.episode_control.return_ceiling == 10.0
+    model.learn(10, reset_num_timesteps=False)  # the third, to its time limit
+    assert [info["r"] for info in model.ep_info_buffer] == [3.0, 4.0, 110.0]
+    assert model.episode_control.return_ceiling is None and model.episode_control.freeze_threshold == 50.0
+    out = capsys.readouterr().out
+    assert "QIGMN: adaptive at step 7 (the published threshold 50.0 is above the best return reachable 10.0)" in out
+    assert "QIGMN: published at step 17 (the published threshold 50.0 again: the episodes show no ceiling)" in out
+
+
 def test_the_return_ceiling_switch_waits_for_two_judged_returns_with_several_envs() -> None:
     """With 4 envs a try that began mid-episode is not judged, so episodes end before two returns are
     judged: the published 475 (above the ceiling of 200) stays until two are, then gives way."""
