@@ -105,6 +105,9 @@ class EpisodeControl:
     # reward c > 0 on every step and a time limit T: c * T); None: unknown. Read only by the adaptive
     # threshold. A class attribute, so an EpisodeControl pickled before it existed reads None.
     return_ceiling: float | None = None
+    # Standard errors of the spell mean in the held bar's allowance (:meth:`_held_floor`); the research
+    # record's arms set 0 (the bar before the term) and 1 on a subclass.
+    _held_errors = 2.0
 
     def __init__(
         self,
@@ -419,9 +422,7 @@ class EpisodeControl:
         within some 20 of its mean) leave the span's share the larger after a few episodes.
         """
         n = len(self._spell)
-        allowance = self._span_allowance() / n**0.25
-        if n > 1:
-            allowance = max(allowance, 2.0 * float(np.std(self._spell, ddof=1)) / math.sqrt(n))
+        allowance = max(self._span_allowance() / n**0.25, self._held_errors * self._spell_sd() / math.sqrt(n))
         return self.threshold - allowance  # type: ignore[operator]
 
     def _adaptive_floor(self) -> float:
@@ -442,12 +443,14 @@ class EpisodeControl:
         (tuning.md, "The adaptive thaw's bar at least the search's own level"). Kept models on Acrobot and
         CartPole earn far more than the search, so there it does not bind.
         """
-        n = len(self._spell)
-        spread = float(np.std(self._spell, ddof=1)) if n > 1 else 0.0
-        bar = self._best - 2.0 * spread - self._span_allowance() / math.sqrt(n)
+        bar = self._best - 2.0 * self._spell_sd() - self._span_allowance() / math.sqrt(len(self._spell))
         if self._search_n:
             bar = max(bar, self._search_sum / self._search_n)
         return bar
+
+    def _spell_sd(self) -> float:
+        """The std (ddof 1) of the returns played frozen; 0 for fewer than two."""
+        return float(np.std(self._spell, ddof=1)) if len(self._spell) > 1 else 0.0
 
     def _span_allowance(self) -> float:
         """``span_tolerance * (best - worst)`` of the training returns so far (0 before two differ)."""

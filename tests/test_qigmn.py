@@ -92,23 +92,29 @@ def _cost_task(goal_at: int | None = None, n_envs: int = 1) -> DummyVecEnv:
     return make_vec_env(lambda: TimeLimit(CostEnv(goal_at), 20), n_envs=n_envs)  # Monitor: the returns
 
 
-class FarThresholdEnv(gym.Env):
-    """Pays +1 per step, and +0.5 per step in every other episode (a task that pays rewards, with no one rate
-    a step, so QIGMN reads no return ceiling); its spec publishes a ``reward_threshold`` (1000) that no episode of its
-    time limit (5 steps, with ``TimeLimit``) can reach."""
+class EpisodeCountingEnv(gym.Env):
+    """A one-dim zero observation and two actions; counts its episodes (the first is 0) and their steps, so a
+    subclass's rewards and ends can follow a schedule."""
 
     metadata: dict[str, Any] = {"render_modes": []}
-    spec = gym.envs.registration.EnvSpec("sb3_qigmn_test/FarThreshold-v0", reward_threshold=1000.0, max_episode_steps=5)
 
     def __init__(self) -> None:
         self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.action_space = spaces.Discrete(2)
-        self.episodes = -1  # counted at each reset: the first episode is 0
+        self.episodes, self.t = -1, 0  # counted at each reset
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        self.episodes += 1
+        self.episodes, self.t = self.episodes + 1, 0
         return np.zeros(1, np.float32), {}
+
+
+class FarThresholdEnv(EpisodeCountingEnv):
+    """Pays +1 per step, and +0.5 per step in every other episode (a task that pays rewards, with no one rate
+    a step, so QIGMN reads no return ceiling); its spec publishes a ``reward_threshold`` (1000) that no episode of its
+    time limit (5 steps, with ``TimeLimit``) can reach."""
+
+    spec = gym.envs.registration.EnvSpec("sb3_qigmn_test/FarThreshold-v0", reward_threshold=1000.0, max_episode_steps=5)
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         return np.zeros(1, np.float32), 0.5 if self.episodes % 2 else 1.0, False, False, {}
@@ -592,24 +598,12 @@ def test_a_published_threshold_above_the_best_return_reachable_gives_way_after_t
     assert plain.episode_control.return_ceiling == 500.0 and plain.episode_control.freeze_threshold == 475.0
 
 
-class BonusAtLimitEnv(gym.Env):
+class BonusAtLimitEnv(EpisodeCountingEnv):
     """Pays +1 a step; its episodes end (terminated) after 3 and 4 steps, then run to the 10-step time limit,
     where the last step pays +100 more. Its spec publishes 50: above the 10 that the first two episodes read
     as the best return reachable, below the 110 a whole episode can return."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
     spec = gym.envs.registration.EnvSpec("sb3_qigmn_test/BonusAtLimit-v0", reward_threshold=50.0, max_episode_steps=10)
-
-    def __init__(self) -> None:
-        self.observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        self.action_space = spaces.Discrete(2)
-        self.episodes = -1  # counted at each reset: the first episode is 0
-        self.t = 0
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
-        super().reset(seed=seed)
-        self.episodes, self.t = self.episodes + 1, 0
-        return np.zeros(1, np.float32), {}
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         self.t += 1

@@ -263,15 +263,6 @@ class WaitForUnreachedControl(EpisodeControl):
             self.return_ceiling = ceiling
 
 
-class WaitForUnreachedQIGMN(QIGMN):
-    """The package with :class:`WaitForUnreachedControl` as its episode control."""
-
-    def _resolve_episode_control(self) -> None:
-        super()._resolve_episode_control()
-        if self.episode_control is not None:
-            self.episode_control.__class__ = WaitForUnreachedControl
-
-
 class NoRestoreControl(EpisodeControl):
     """The episode control as before the restore: a published threshold given up below a return ceiling
     stays given up when a later episode shows that ceiling was wrong."""
@@ -282,13 +273,21 @@ class NoRestoreControl(EpisodeControl):
         return event
 
 
-class NoRestoreQIGMN(QIGMN):
-    """The package with :class:`NoRestoreControl` as its episode control."""
+def with_control(control: type[EpisodeControl]) -> type[QIGMN]:
+    """The package with ``control`` as the class of its episode control (``<Name>Control`` -> ``<Name>QIGMN``)."""
 
-    def _resolve_episode_control(self) -> None:
-        super()._resolve_episode_control()
-        if self.episode_control is not None:
-            self.episode_control.__class__ = NoRestoreControl
+    class Arm(QIGMN):
+        def _resolve_episode_control(self) -> None:
+            super()._resolve_episode_control()
+            if self.episode_control is not None:
+                self.episode_control.__class__ = control
+
+    Arm.__name__ = Arm.__qualname__ = control.__name__.replace("Control", "QIGMN")
+    return Arm
+
+
+WaitForUnreachedQIGMN = with_control(WaitForUnreachedControl)
+NoRestoreQIGMN = with_control(NoRestoreControl)
 
 
 def _make(env_id: str) -> tuple[gym.Env, float | None]:

@@ -25,12 +25,11 @@ Results in tuning.md, "A kept model's noisy returns".
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from held_out_uses import with_control
 
 from sb3_qigmn import QIGMN
 from sb3_qigmn.episode_control import EpisodeControl
@@ -39,37 +38,18 @@ from sb3_qigmn.episode_control import EpisodeControl
 class SpanOnlyHoldControl(EpisodeControl):
     """The thaw bar at a fixed threshold as before the standard-error term: ``threshold - 0.1 * span / n ** 0.25``."""
 
-    def _held_floor(self) -> float:
-        return self.threshold - self._span_allowance() / len(self._spell) ** 0.25  # type: ignore[operator]
+    _held_errors = 0.0
 
 
 class OneStandardErrorHoldControl(EpisodeControl):
     """The package's bar with one standard error instead of two: ``threshold - max(0.1 * span / n ** 0.25,
     sd / sqrt(n))``."""
 
-    def _held_floor(self) -> float:
-        n = len(self._spell)
-        allowance = self._span_allowance() / n**0.25
-        if n > 1:
-            allowance = max(allowance, float(np.std(self._spell, ddof=1)) / math.sqrt(n))
-        return self.threshold - allowance  # type: ignore[operator]
+    _held_errors = 1.0
 
 
-def _with_control(control: type[EpisodeControl]) -> type[QIGMN]:
-    """The package with ``control`` as the class of its episode control."""
-
-    class Arm(QIGMN):
-        def _resolve_episode_control(self) -> None:
-            super()._resolve_episode_control()
-            if self.episode_control is not None:
-                self.episode_control.__class__ = control
-
-    Arm.__name__ = Arm.__qualname__ = control.__name__.replace("Control", "QIGMN")
-    return Arm
-
-
-SpanOnlyHoldQIGMN = _with_control(SpanOnlyHoldControl)
-OneStandardErrorHoldQIGMN = _with_control(OneStandardErrorHoldControl)
+SpanOnlyHoldQIGMN = with_control(SpanOnlyHoldControl)
+OneStandardErrorHoldQIGMN = with_control(OneStandardErrorHoldControl)
 
 
 def run(job: tuple[str, str, int]) -> dict[str, Any]:
